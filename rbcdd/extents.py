@@ -28,6 +28,10 @@ from rbcdd.planes import Plane, PlanesResult
 
 SIDES = ("left", "right", "top", "bottom")
 _OCCLUSION_JUMP_PX = 4.0  # range jump, in pixel spacings, that an occluding edge makes
+# a structured-light sensor leaves a shadow (no return) on the far surface beside an occluding
+# edge, where its projector's pattern does not reach; this many (decimated) pixels are looked
+# across a gap of missing returns for the occluder that cast it
+_SHADOW_PX = 3
 _Z = np.array([0.0, 0.0, 1.0])
 
 
@@ -209,7 +213,74 @@ def _edge_flags(normals: NormalsResult, planes: PlanesResult) -> tuple[np.ndarra
             d = np.einsum("ij,ij->i", q, normal[check]) + offset[check]
             hit = check[front]
             depth[hit] = np.fmin(depth[hit], d[front])
+    shadow, shadow_depth = _shadow_occluders(
+        pts, valid, rows, cols, normal, offset, tol, missing & ~border, angle
+    )
+    occluded |= shadow
+    missing &= ~shadow
+    depth = np.fmin(depth, shadow_depth)
     return rows, cols, boundary, border, missing, occluded, depth
+
+
+def _shadow_occluders(
+    pts: np.ndarray,
+    valid: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    normal: np.ndarray,
+    offset: np.ndarray,
+    tol: np.ndarray,
+    gap: np.ndarray,
+    angle: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Edge pixels next to missing returns whose gap is a shadow cast by an occluder.
+
+    From each pixel flagged in ``gap``, look along the four image axes across at most
+    ``_SHADOW_PX`` missing pixels; if the first return beyond them stands in front of the
+    pixel's plane with a jump in range, the edge is occluded (by that return's surface), not
+    cut by missing data.
+
+    Returns
+    -------
+    shadow : (n,) bool over ``rows``/``cols``.
+    depth : (n,) how far in front of the plane the occluder stands (m), NaN where none.
+    """
+    h, w = valid.shape
+    n = len(rows)
+    shadow = np.zeros(n, bool)
+    depth = np.full(n, np.nan)
+    todo = np.flatnonzero(gap)
+    if not len(todo):
+        return shadow, depth
+    r, c = rows[todo], cols[todo]
+    p_rng = np.linalg.norm(pts[r, c].astype(np.float64), axis=1)
+    for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+        open_ = np.ones(len(todo), bool)  # still inside the gap
+        for k in range(1, _SHADOW_PX + 2):
+            r2, c2 = r + dr * k, c + dc * k
+            inside = (r2 >= 0) & (r2 < h) & (c2 >= 0) & (c2 < w)
+            open_ &= inside
+            r2c, c2c = np.clip(r2, 0, h - 1), np.clip(c2, 0, w - 1)
+            ok = valid[r2c, c2c]
+            if k == 1:
+                open_ &= ~ok  # the first step must be into the gap
+                continue
+            land = np.flatnonzero(open_ & ok)
+            open_ &= ~ok
+            if not len(land):
+                continue
+            i = todo[land]
+            q = pts[r2c[land], c2c[land]].astype(np.float64)
+            rng_q = np.linalg.norm(q, axis=1)
+            denom = np.einsum("ij,ij->i", q, normal[i]) / rng_q
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t_plane = -offset[i] / denom
+            jump = p_rng[land] - rng_q > _OCCLUSION_JUMP_PX * p_rng[land] * angle
+            front = (t_plane > 0) & (rng_q < t_plane - tol[i]) & jump
+            shadow[i[front]] = True
+            d = np.einsum("ij,ij->i", q[front], normal[i[front]]) + offset[i[front]]
+            depth[i[front]] = np.fmin(depth[i[front]], d)
+    return shadow, depth
 
 
 def _clipping(

@@ -39,6 +39,10 @@ _EDGE_SLACK_M = 0.05
 _MAX_WALL_SAMPLES = 4000
 _JAMB_COS = math.cos(math.radians(30.0))
 _FLOOR_BELOW_M = 0.3  # a horizontal plane this far below the sensor is floor, not a table top
+_EXTENSION_TOL_FACTOR = 2.5
+_EXTENSION_TOL_MIN_M = 0.02
+_EXTENSION_MIN_POINTS = 20  # fewer returns on a wall's plane beyond an edge are not support
+_EXTENSION_BAND = 0.1  # of the door's height kept clear at top and bottom (floor, head lines)
 
 
 @dataclass(frozen=True)
@@ -193,12 +197,15 @@ def decide(
     horizontal = {p.id for p in planes.planes if abs(p.normal[2]) > cos_h}
     vertical = [p for p in planes.planes if abs(p.normal[2]) < math.sin(math.radians(45.0))]
     walls = [p for p in vertical if _angle_from_x(p.normal) <= params.parallel_tol_deg]
+    extension = wall_extensions(pts[(flat < 0) & normals.valid.ravel()], walls)
     cands = [p for p in vertical if p.n_points >= params.min_door_points]
     jambs = [p for p in vertical if _angle_from_x(p.normal) > 45.0]
     floors = [p for p in planes.planes if p.id in horizontal and p.centroid[2] < -_FLOOR_BELOW_M]
     floor = max(floors, key=lambda p: p.n_points) if floors else None
     floor_z = None if floor is None else float(-floor.offset / floor.normal[2])
-    results = [_evaluate(p, ext[p.id], walls, jambs, members, params, floor_z) for p in cands]
+    results = [
+        _evaluate(p, ext[p.id], walls, jambs, members, extension, params, floor_z) for p in cands
+    ]
     results.sort(key=lambda c: (-c.n_passed, -planes.planes[c.plane_id].n_points))
     doors = tuple(c for c in results if c.is_door)
     roles = _roles(planes.planes, results, walls, horizontal, ext)
@@ -226,6 +233,37 @@ def decide(
     return Decision(bool(doors), doors, tuple(results), roles, reason)
 
 
+def wall_extensions(free: np.ndarray, walls: list[Plane]) -> dict[int, np.ndarray]:
+    """Returns in no plane that lie on a wall plane: the wall beyond what segmentation kept.
+
+    Seen along the wall, the stretch beyond the door meets the rays at 70-80 degrees: its
+    depth steps between quantization levels every pixel or two, the normals there are a blend,
+    and region growing leaves it out, while the same wall's nearer stretch gives a plane. Its
+    returns still lie on that plane (the axial noise, projected on the wall's normal, shrinks
+    with the cosine of the incidence), so "wall support in one plane or two" can count them.
+
+    Parameters
+    ----------
+    free : (N, 3) valid points in no plane, metres, aligned frame.
+    walls : the wall planes.
+
+    Returns
+    -------
+    wall id -> (M, 3) of ``free`` within the wall's inlier band
+    (``max(2.5 x threshold, 2 cm)``), at most ``_MAX_WALL_SAMPLES`` of them.
+    """
+    if len(free) > 4 * _MAX_WALL_SAMPLES:
+        free = free[:: len(free) // (4 * _MAX_WALL_SAMPLES) + 1]
+    out: dict[int, np.ndarray] = {}
+    for w in walls:
+        tol = max(_EXTENSION_TOL_FACTOR * w.threshold, _EXTENSION_TOL_MIN_M)
+        on = free[np.abs(free @ w.normal + w.offset) < tol]
+        if len(on) > _MAX_WALL_SAMPLES:
+            on = on[:: len(on) // _MAX_WALL_SAMPLES + 1]
+        out[w.id] = on.astype(np.float64)
+    return out
+
+
 def _side_span(
     wall_pts: np.ndarray,
     center: np.ndarray,
@@ -234,18 +272,24 @@ def _side_span(
     b_lo: float,
     b_hi: float,
     sign: int,
+    robust: bool = False,
 ) -> tuple[float, float] | None:
     """Where a wall's points lie beyond one door edge: ``(start, end)`` in metres from the edge.
 
     Only points at the door's height count. ``sign`` +1 looks beyond the left (+width) edge,
-    -1 beyond the right one. None when the wall has no point there.
+    -1 beyond the right one. None when the wall has no point there (``robust``: fewer than
+    ``_EXTENSION_MIN_POINTS``; the span is then that of the 2nd to 98th percentile, so a few
+    stray returns do not make support).
     """
     rel = (wall_pts - center) @ axes[:, :2]
     a, b = rel[:, 0] * sign - a_edge * sign, rel[:, 1]
     sel = (a >= -_EDGE_SLACK_M) & (b >= b_lo) & (b <= b_hi)
-    if not sel.any():
+    if not sel.any() or (robust and sel.sum() < _EXTENSION_MIN_POINTS):
         return None
     av = a[sel]
+    if robust:
+        lo, hi = np.percentile(av, [2, 98])
+        return float(lo), float(hi)
     return float(av.min()), float(av.max())
 
 
@@ -319,6 +363,7 @@ def _evaluate(
     walls: list[Plane],
     jambs: list[Plane],
     members: dict[int, np.ndarray],
+    extension: dict[int, np.ndarray],
     params: RuleParams,
     floor_z: float | None,
 ) -> Candidate:
@@ -337,10 +382,31 @@ def _evaluate(
         recess = -float(w.normal @ e.center + w.offset) / denom
         if recess <= 0:
             continue
+        own: dict[int, tuple[float, float] | None] = {}
         for sign in (1, -1):
             span = _side_span(
                 members[w.id], e.center, e.axes, half[0] * sign, -half[1], half[1], sign
             )
+            own[sign] = span
+            if span is not None:
+                pieces[sign].append((span[0], span[1], recess, w.id, len(members[w.id])))
+        more = extension.get(w.id)
+        if more is None or len(more) < _EXTENSION_MIN_POINTS:
+            continue
+        for sign in (1, -1):
+            # the wall's own plane reaches the door on the other side: only then do returns on
+            # that plane beyond this edge continue the same wall, rather than a far-flung
+            # plane's extrapolation meeting some unrelated surface
+            other = own[-sign]
+            if (
+                own[sign] is not None
+                or other is None
+                or other[0] > _allowed_gap(e, -sign, recess, params)
+            ):
+                continue
+            # the floor and the head meet the wall's plane along lines: keep clear of them
+            b_in = half[1] * (1.0 - 2.0 * _EXTENSION_BAND)
+            span = _side_span(more, e.center, e.axes, half[0] * sign, -b_in, b_in, sign, True)
             if span is not None:
                 pieces[sign].append((span[0], span[1], recess, w.id, len(members[w.id])))
     for sign in (1, -1):

@@ -108,6 +108,42 @@ def test_an_oblique_view_has_the_near_side_occluded_by_the_jamb() -> None:
     assert e.width < 0.9
 
 
+def _shadowed_leaf(shadow_m: float) -> object:
+    """The extents of the leaf in the oblique view of the jamb test, with a projector's
+    shadow: no return on the strip of leaf, ``shadow_m`` wide, beside the edge of the jamb that
+    occludes it."""
+    xy = robot_at(2.5, 50.0)
+    psi = heading_towards(xy)
+    pts = render(wall_with_door(), xy, psi, noise_m=0.003)
+    exact = render(wall_with_door(), xy, psi).astype(np.float64)  # the same rays, no noise
+    c, s = math.cos(math.radians(psi)), math.sin(math.radians(psi))
+    world = exact @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T + [*xy, 1.0]
+    with np.errstate(invalid="ignore"):
+        leaf = (np.abs(world[..., 0] - 0.1) < 1e-4) & (np.abs(world[..., 1]) <= 0.45)
+    edge = np.nanmax(np.where(leaf, world[..., 1], np.nan))  # the robot is on the +y side
+    pts[leaf & (world[..., 1] > edge - shadow_m)] = np.nan
+    res = detect(make_scan(pts, heading_deg=psi, heading_source="cli"))
+    # the leaf: the farthest plane facing the robot (the wall face is 0.1 m nearer)
+    facing = [p for p in res.planes.planes if abs(p.normal[0]) > 0.99 and p.n_points > 300]
+    leaf_plane = max(facing, key=lambda p: p.offset)
+    return res.extents.extents[leaf_plane.id]
+
+
+def test_a_shadow_beside_the_jamb_is_still_an_occluded_edge(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from rbcdd import extents
+
+    e = _shadowed_leaf(0.03)
+    assert e.clipped["left"] and e.clip_reason["left"] == "occluded"  # type: ignore[attr-defined]
+    # the occluder is the jamb's edge on the wall face, a frame's depth (0.1 m) in front
+    assert e.occluder_depth["left"] == pytest.approx(0.1, abs=0.03)  # type: ignore[attr-defined]
+    # without looking across the shadow the same edge reads as missing data
+    monkeypatch.setattr(extents, "_SHADOW_PX", 0)
+    e = _shadowed_leaf(0.03)
+    assert e.clip_reason["left"] == "missing"  # type: ignore[attr-defined]
+
+
 def test_every_method_gives_a_box_per_plane() -> None:
     pts = render(wall_with_door(), robot_at(2.5, 90.0), 0.0)
     for method in ("aabb", "obb", "hull_rect"):

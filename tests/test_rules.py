@@ -103,3 +103,68 @@ def test_a_wrong_heading_is_refined_away_but_breaks_rule_one_without_refinement(
     scan = make_scan(pts, heading_deg=15.0, heading_source="sidecar")
     assert not detect(scan, Params().replace("align.refine_heading", False)).decision.closed_door
     assert detect(scan, Params().replace("align.max_refine_deg", 20.0)).decision.closed_door
+
+
+def test_wall_extensions_keep_only_free_points_on_each_wall_plane() -> None:
+    from rbcdd.planes import Plane
+    from rbcdd.rules import wall_extensions
+
+    wall = Plane(0, 0, np.array([-1.0, 0.0, 0.0]), 2.0, np.array([2.0, 0.0, 0.0]), 500, 0.004, 0.01)
+    rng = np.random.default_rng(3)
+    on = np.column_stack([2.0 + rng.normal(0, 0.005, 60), rng.uniform(1, 3, 60), np.zeros(60)])
+    off = np.column_stack([2.15 + rng.normal(0, 0.005, 40), rng.uniform(1, 3, 40), np.zeros(40)])
+    got = wall_extensions(np.vstack([on, off]), [wall])[0]
+    # the band is max(2.5 x 0.01 m, 2 cm) = 2.5 cm about the plane: all of `on`, none of `off`
+    assert len(got) == 60
+    assert np.all(np.abs(got[:, 0] - 2.0) < 0.025)
+
+
+def _far_wall_unsegmented(res: PipelineResult, robot_y: float) -> PipelineResult:
+    """The pipeline re-run from ``segment`` after scrambling the normals of the far jamb, the
+    wall beyond it (wall-frame y < -0.44) and the wall above the door, as a grazing view with
+    the head out of sight leaves them: they give no plane, and the near wall's plane ends at
+    the door."""
+    import dataclasses
+
+    from rbcdd.extents import measure_extents
+    from rbcdd.planes import fit_planes
+    from rbcdd.rules import decide
+    from rbcdd.segment import segment_planes
+
+    nr = res.normals
+    p = Params()
+    wall_x = min(w.offset for w in res.planes.planes if abs(w.normal[0]) > 0.99)
+    x = nr.points[..., 0]
+    far = (x > wall_x - 0.03) & (x < wall_x + 0.16) & (nr.points[..., 1] + robot_y < -0.44)
+    far |= (np.abs(x - wall_x) < 0.03) & (nr.points[..., 2] > 0.98)  # the wall above the door
+    scrambled = nr.normals.copy()
+    noise = np.random.default_rng(0).normal(size=(int(far.sum()), 3))
+    scrambled[far] = noise / np.linalg.norm(noise, axis=1, keepdims=True)
+    nr = dataclasses.replace(nr, normals=scrambled.astype(np.float32))
+    seg = segment_planes(nr, p.segment)
+    planes = fit_planes(nr, seg, p.planes)
+    ext = measure_extents(nr, planes, p.extents)
+    decision = decide(nr, planes, ext, p.rules)
+    return dataclasses.replace(
+        res, normals=nr, segments=seg, planes=planes, extents=ext, decision=decision
+    )
+
+
+def test_the_wall_beyond_the_door_supports_it_in_one_plane_when_unsegmented(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from rbcdd import rules
+
+    xy = robot_at(3.0, 20.0)
+    base = _run(distance=3.0, angle=20.0, recess=0.15)
+    res = _far_wall_unsegmented(base, xy[1])
+    d = res.decision
+    assert d.closed_door, d.reason
+    door = d.doors[0]
+    # both sides are borne by the near wall's plane: beyond the door only by its returns
+    assert door.wall_left == door.wall_right
+    # without those returns the far side has no support and the same scan is missed
+    monkeypatch.setattr(rules, "wall_extensions", lambda free, walls: {})
+    missed = _far_wall_unsegmented(base, xy[1]).decision
+    assert not missed.closed_door
+    assert "between_walls" in missed.reason
