@@ -542,7 +542,9 @@ def _evaluate(
             continue
         # an occluding edge hides a strip of leaf as wide as the frame depth times the tangent
         # of the view angle, behind the wall's edge, whatever the gap to that wall
-        hidden = _occluded_strip(e, sign, found[0])
+        # (furniture standing in front of the wall hides as much as its own depth allows)
+        occ = e.occluder_depth.get(side_name, math.nan)
+        hidden = _occluded_strip(e, sign, max(found[0], occ) if math.isfinite(occ) else found[0])
         w_hi += max(found[1], hidden) + _EDGE_SLACK_M
     h_lo = float(e.size[1])
     h_hi = h_lo
