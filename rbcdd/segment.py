@@ -36,6 +36,7 @@ from rbcdd.params import SegmentParams
 _GRID_OFFSETS = ((0, 1), (1, 0))  # 4-connected, as organized-cloud segmenters grow
 _MERGE_REACH_PX = 6
 _SPLIT_SEPARATION = 3.0  # Ashman's D between the two layers' smoothed offsets
+_MAX_SPLIT_DEPTH = 3  # a region is parted at most this many times over (up to 8 layers)
 
 
 @dataclass(frozen=True)
@@ -169,58 +170,76 @@ def _otsu(values: np.ndarray) -> float:
 def _split_layers_grid(
     pts: np.ndarray, nrm: np.ndarray, labels: np.ndarray, params: SegmentParams
 ) -> tuple[np.ndarray, int]:
-    """Split grid regions that hold two parallel layers at least ``layer_gap_m`` apart.
+    """Split grid regions that hold parallel layers at least ``layer_gap_m`` apart.
 
     Offsets are taken along the median of the region's point normals: both layers share it,
-    while a plane fitted to the points tilts to pass between the layers.
+    while a plane fitted to the points tilts to pass between the layers. A region can hold
+    more than two layers (a wall, the leaf recessed in it, and a strip of something else that
+    leaked in), and one threshold parts only two: each part is examined again, up to
+    ``_MAX_SPLIT_DEPTH`` times.
     """
     n = int(labels.max()) + 1
     if n <= 0:
         return labels, 0
-    _, centroids, _ = region_planes(pts.reshape(-1, 3), labels.ravel(), n)
     out = labels.copy()
     next_id = n
     splits = 0
-    objects = ndimage.find_objects(labels + 1)
-    for r in range(n):
-        sl = objects[r]
-        if sl is None:
-            continue
-        mask = labels[sl] == r
-        if mask.sum() < 2 * params.min_region_size:
-            continue
-        # offsets from the region's dominant plane (RANSAC), not its least-squares plane,
-        # which tilts to pass between two layers
-        block_pts = pts[sl]
-        n_r = np.median(nrm[sl][mask], axis=0)
-        n_r /= max(float(np.linalg.norm(n_r)), 1e-12)
-        off = np.where(mask, (block_pts - centroids[r]) @ n_r, 0.0)
-        # smoothing the offsets over a small window keeps a step and averages away the noise
-        m = mask.astype(np.float64)
-        num = ndimage.uniform_filter(off * m, size=5, mode="constant")
-        den = ndimage.uniform_filter(m, size=5, mode="constant")
-        smooth = np.where(mask, num / np.maximum(den, 1e-9), 0.0)
-        vals = smooth[mask]
-        t = _otsu(vals)
-        lo, hi = vals[vals <= t], vals[vals > t]
-        if len(lo) < params.min_region_size or len(hi) < params.min_region_size:
-            continue
-        gap = float(hi.mean() - lo.mean())
-        spread = math.sqrt((lo.var() + hi.var()) / 2) + 1e-12
-        if gap < params.layer_gap_m or gap / spread < _SPLIT_SEPARATION:
-            continue
-        block = out[sl]
-        block[mask] = -1
-        for layer in (mask & (smooth <= t), mask & (smooth > t)):
-            comp, k = ndimage.label(layer, structure=np.ones((3, 3)))
-            for c in range(1, k + 1):
-                part = comp == c
-                if part.sum() >= params.min_region_size:
-                    block[part] = next_id
-                    next_id += 1
-        out[sl] = block
-        splits += 1
+    todo = list(range(n))
+    for _ in range(_MAX_SPLIT_DEPTH):
+        if not todo:
+            break
+        objects = ndimage.find_objects(out + 1)
+        created: list[int] = []
+        for r in todo:
+            sl = objects[r] if r < len(objects) else None
+            if sl is None:
+                continue
+            mask = out[sl] == r
+            if mask.sum() < 2 * params.min_region_size:
+                continue
+            layers = _two_layers(pts[sl], nrm[sl], mask, params)
+            if layers is None:
+                continue
+            block = out[sl]
+            block[mask] = -1
+            for layer in layers:
+                comp, k = ndimage.label(layer, structure=np.ones((3, 3)))
+                for c in range(1, k + 1):
+                    part = comp == c
+                    if part.sum() >= params.min_region_size:
+                        block[part] = next_id
+                        created.append(next_id)
+                        next_id += 1
+            out[sl] = block
+            splits += 1
+        todo = created
     return out, splits
+
+
+def _two_layers(
+    block_pts: np.ndarray, block_nrm: np.ndarray, mask: np.ndarray, params: SegmentParams
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The near and far layer (masks) of the region ``mask`` in an image block, or None when
+    its offsets along the median normal do not part into two well separated groups."""
+    n_r = np.median(block_nrm[mask], axis=0)
+    n_r /= max(float(np.linalg.norm(n_r)), 1e-12)
+    centre = block_pts[mask].mean(axis=0)
+    off = np.where(mask, (np.nan_to_num(block_pts) - centre) @ n_r, 0.0)
+    # smoothing the offsets over a small window keeps a step and averages away the noise
+    m = mask.astype(np.float64)
+    num = ndimage.uniform_filter(off * m, size=5, mode="constant")
+    den = ndimage.uniform_filter(m, size=5, mode="constant")
+    smooth = np.where(mask, num / np.maximum(den, 1e-9), 0.0)
+    vals = smooth[mask]
+    t = _otsu(vals)
+    lo, hi = vals[vals <= t], vals[vals > t]
+    if len(lo) < params.min_region_size or len(hi) < params.min_region_size:
+        return None
+    gap = float(hi.mean() - lo.mean())
+    spread = math.sqrt((lo.var() + hi.var()) / 2) + 1e-12
+    if gap < params.layer_gap_m or gap / spread < _SPLIT_SEPARATION:
+        return None
+    return mask & (smooth <= t), mask & (smooth > t)
 
 
 class _UnionFind:

@@ -159,3 +159,24 @@ def test_min_region_size_drops_small_regions_with_a_reason() -> None:
 def test_merging_never_joins_the_leaf_and_its_wall(merge: bool) -> None:
     res = segment_planes(_normals(noise=0.003), SegmentParams(merge_coplanar=merge))
     assert res.labels[120, 160] != res.labels[120, 20]
+
+
+def test_a_region_holding_three_layers_is_parted_into_three() -> None:
+    from rbcdd.segment import _split_layers_grid
+
+    # a wall, a leaf 9 cm behind it and a strip 0.6 m behind, side by side in one region, as
+    # region growing leaves them when blended normals bridge the steps between them
+    h, w = 60, 90
+    rows, cols = np.mgrid[0:h, 0:w].astype(np.float64)
+    depth = np.select([cols < 30, cols < 60], [2.0, 2.09], 2.6)
+    depth = depth + np.random.default_rng(4).normal(0.0, 0.002, (h, w))
+    pts = np.stack([depth, cols * 0.01, rows * 0.01], axis=-1)
+    nrm = np.broadcast_to(np.array([-1.0, 0.0, 0.0]), pts.shape).copy()
+    labels, splits = _split_layers_grid(pts, nrm, np.zeros((h, w), int), SegmentParams())
+    assert splits == 2
+    parts = [np.unique(labels[:, a:b]) for a, b in ((0, 30), (30, 60), (60, 90))]
+    # each band of columns is one region of its own (the 5-pixel smoothing blurs the seams)
+    cores = [np.unique(labels[:, a + 3 : b - 3]) for a, b in ((0, 30), (30, 60), (60, 90))]
+    assert all(len(c) == 1 and c[0] >= 0 for c in cores)
+    assert len({int(c[0]) for c in cores}) == 3
+    assert all(len(p) <= 3 for p in parts)
