@@ -175,6 +175,11 @@ class SegmentParams(_Validated):
     merge_angle_deg: float = _num(
         5.0, 0.0, 45.0, "deg", "largest angle between regions merged", 0.5
     )
+    facing_layers: bool = _flag(
+        True,
+        "grow the points no region took into layers of constant depth along the aligned x "
+        "axis (walls and leaves facing the robot seen too obliquely for their normals)",
+    )
 
 
 @dataclass(frozen=True)

@@ -35,6 +35,11 @@ from rbcdd.params import SegmentParams
 
 _GRID_OFFSETS = ((0, 1), (1, 0))  # 4-connected, as organized-cloud segmenters grow
 _MERGE_REACH_PX = 6
+_FACING_TOL_M = 0.005  # added to the projected edge tolerance of a facing layer
+_FACING_PROMINENCE = 1.5  # a layer's points within t/2 of its x, per shoulder point t/2-1.5t off
+_FACING_BIN_M = 0.005  # histogram bin of the left-over points' x
+_FACING_MAX_LAYERS = 12  # peaks examined
+_FACING_MIN_OBLIQUE_DEG = 55.0  # least angle of a ray from the x axis for a facing layer
 _SPLIT_SEPARATION = 3.0  # Ashman's D between the two layers' smoothed offsets
 _MAX_SPLIT_DEPTH = 3  # a region is parted at most this many times over (up to 8 layers)
 
@@ -165,6 +170,75 @@ def _otsu(values: np.ndarray) -> float:
         between = w0 * w1 * (mu0 - mu1) ** 2
     between = np.nan_to_num(between[:-1], nan=-1.0)
     return float(edges[int(np.argmax(between)) + 1])
+
+
+def _facing_layers_grid(
+    pts: np.ndarray, labels: np.ndarray, valid: np.ndarray, params: SegmentParams
+) -> tuple[np.ndarray, int]:
+    """Gather the points no region took into layers of constant x (aligned frame).
+
+    Seen along a wall, 60-80 degrees off its normal, the normal window spans the leaf, the jamb
+    and the wall and blends them, so region growing on normals leaves a narrow strip of leaf
+    (or the far stretch of wall) out. In the aligned frame both face the robot: their points
+    share an x however noisy their normals, since the depth noise along such oblique rays moves
+    x by only the ray's x component of it. So the x of the left-over points whose rays are at
+    least ``_FACING_MIN_OBLIQUE_DEG`` off the x axis is histogrammed;
+    from the highest peak down, the points within their own tolerance of it (the edge
+    tolerance t projected on x, plus ``_FACING_TOL_M``) that form an image-connected patch of
+    ``min_region_size`` points become a region, when the peak stands out: within t/2 of it
+    there are at least ``_FACING_PROMINENCE`` times as many points as from t/2 to 1.5 t off
+    it (three times the density). A surface whose x runs through a range (a jamb, a slanted
+    board) fills the shoulders as densely as the peak and makes no layer.
+
+    Returns the labels with the new regions numbered after the existing ones, and how many.
+    """
+    x = pts[..., 0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rng = np.linalg.norm(pts, axis=2)
+        along = np.abs(x) / rng  # cosine of the ray's angle from the x axis
+        tol = edge_tolerance(rng, params) * along + _FACING_TOL_M
+        # only where the view is oblique enough to blend normals; elsewhere what region
+        # growing left out (clutter, edges, steps) it left out for a reason
+        oblique = along < math.cos(math.radians(_FACING_MIN_OBLIQUE_DEG))
+    free = valid & (labels < 0) & oblique
+    if free.sum() < params.min_region_size:
+        return labels, 0
+    pool = free.copy()  # prominence is judged against every left-over point, spent or not
+    out = labels.copy()
+    next_id = int(out.max()) + 1
+    added = 0
+    for _ in range(_FACING_MAX_LAYERS):
+        xs = x[free]
+        if len(xs) < params.min_region_size:
+            break
+        bins = np.arange(xs.min(), xs.max() + 2 * _FACING_BIN_M, _FACING_BIN_M)
+        hist, edges = np.histogram(xs, bins=bins)
+        hist = np.convolve(hist, np.ones(3), mode="same")
+        k = int(np.argmax(hist))
+        if hist[k] < params.min_region_size:
+            break
+        peak = float(edges[k] + _FACING_BIN_M / 2)
+        with np.errstate(invalid="ignore"):
+            dist = np.where(pool, np.abs(x - peak), np.inf)
+        near = free & (dist < tol)
+        free &= ~near  # whatever happens, this peak is spent
+        # a layer stands out of its surroundings in x; a surface whose x runs through a range
+        # fills the shoulders beside the peak as densely as the peak itself
+        t = float(np.median(tol[near])) if near.any() else _FACING_TOL_M
+        core = int((dist < 0.5 * t).sum())
+        shoulder = int(((dist >= 0.5 * t) & (dist < 1.5 * t)).sum())
+        if core < _FACING_PROMINENCE * shoulder:
+            continue
+        comp, _ = ndimage.label(near, structure=np.ones((3, 3)))
+        counts = np.bincount(comp.ravel())
+        for c in np.flatnonzero(counts >= params.min_region_size):
+            if c == 0:
+                continue
+            part = comp == c
+            out[part] = next_id
+            next_id += 1
+            added += 1
+    return out, added
 
 
 def _split_layers_grid(
@@ -385,6 +459,10 @@ def segment_planes(normals: NormalsResult, params: SegmentParams) -> SegmentResu
         if params.merge_coplanar:
             labels, n_merged = _merge(pts, labels, _grid_touching_pairs(labels), params)
             labels, _ = _relabel(labels, params.min_region_size)
+        if params.facing_layers:
+            labels, _ = _facing_layers_grid(
+                normals.points.astype(np.float64), labels, valid, params
+            )
     elif params.mode == "fast" and params.merge_coplanar and len(a):
         la, lb = labels[a], labels[b]
         diff = (la != lb) & (la >= 0) & (lb >= 0)

@@ -132,7 +132,9 @@ def _far_wall_unsegmented(res: PipelineResult, robot_y: float) -> PipelineResult
     from rbcdd.segment import segment_planes
 
     nr = res.normals
-    p = Params()
+    # segmentation's facing layers would give that stretch a plane of its own: here the rules'
+    # own evidence is under test
+    p = Params().replace("segment.facing_layers", False)
     wall_x = min(w.offset for w in res.planes.planes if abs(w.normal[0]) > 0.99)
     x = nr.points[..., 0]
     far = (x > wall_x - 0.03) & (x < wall_x + 0.16) & (nr.points[..., 1] + robot_y < -0.44)

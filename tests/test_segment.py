@@ -180,3 +180,39 @@ def test_a_region_holding_three_layers_is_parted_into_three() -> None:
     assert all(len(c) == 1 and c[0] >= 0 for c in cores)
     assert len({int(c[0]) for c in cores}) == 3
     assert all(len(p) <= 3 for p in parts)
+
+
+def _patch(x: np.ndarray, y0: float, h: int = 60) -> np.ndarray:
+    """(h, w, 3) points: column j at (x[j], y0 - 0.01 j), rows 1 cm apart in z."""
+    w = len(x)
+    rows, cols = np.mgrid[0:h, 0:w].astype(np.float64)
+    return np.stack([np.broadcast_to(x, (h, w)), y0 - cols * 0.01, rows * 0.01 - 0.3], axis=-1)
+
+
+def test_left_over_points_facing_the_robot_obliquely_become_a_layer() -> None:
+    from rbcdd.segment import _facing_layers_grid
+
+    rng = np.random.default_rng(5)
+    # seen 68 degrees off the x axis: a leaf at x = 0.8 (flat in x), then a jamb whose x runs
+    # from 0.8 to 0.95 (no constant x), both left out by region growing
+    leaf = np.full(30, 0.8) + rng.normal(0.0, 0.002, 30)
+    jamb = np.linspace(0.8, 0.95, 30)
+    pts = np.concatenate([_patch(leaf, -2.0), _patch(jamb, -2.3)], axis=1)
+    labels = np.full(pts.shape[:2], -1)
+    out, added = _facing_layers_grid(pts, labels, np.ones(pts.shape[:2], bool), SegmentParams())
+    assert added == 1
+    leaf_ids = np.unique(out[:, 2:28])
+    assert len(leaf_ids) == 1 and leaf_ids[0] == 0
+    # the jamb's x climbs 15 cm: at most the strip within tolerance of the leaf's x joins it
+    assert (out[:, 30:] >= 0).mean() < 0.25
+
+
+def test_facing_layers_leave_frontal_left_overs_and_labelled_points_alone() -> None:
+    from rbcdd.segment import _facing_layers_grid
+
+    pts = _patch(np.full(30, 2.0), 0.15)  # straight ahead: region growing had its chance
+    labels = np.full(pts.shape[:2], -1)
+    labels[:, :5] = 0
+    out, added = _facing_layers_grid(pts, labels, np.ones(pts.shape[:2], bool), SegmentParams())
+    assert added == 0
+    np.testing.assert_array_equal(out, labels)
