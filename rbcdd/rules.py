@@ -40,6 +40,8 @@ _MAX_WALL_SAMPLES = 4000
 _JAMB_COS = math.cos(math.radians(30.0))
 _FLOOR_BELOW_M = 0.3  # a horizontal plane this far below the sensor is floor, not a table top
 _EXTENSION_TOL_FACTOR = 2.5
+_SILL_TOL_M = 0.03  # an occluder this close to the wall face's depth is the wall itself
+_SILL_TOL_FRACTION = 0.25
 _EXTENSION_TOL_MIN_M = 0.02
 _EXTENSION_MIN_POINTS = 20  # fewer returns on a wall's plane beyond an edge are not support
 _EXTENSION_BAND = 0.1  # of the door's height kept clear at top and bottom (floor, head lines)
@@ -584,7 +586,36 @@ def _evaluate(
     )
     # a hinged door stands on the floor: a measured bottom edge must be at floor height
     bottom = float((e.center - e.axes[:, 1] * half[1])[2])
-    if e.clipped.get("bottom") or floor_z is None:
+    # a bottom edge hidden by the wall's own face (the occluder stands at the frame depth) is
+    # a sill: the wall runs on below the opening, which can then hide only a strip of the
+    # frame depth times the tangent of the view angle; a door's foot is not hidden that way
+    depth_bottom = e.occluder_depth.get("bottom", math.nan)
+    sill = (
+        e.clipped.get("bottom")
+        and e.clip_reason.get("bottom") == "occluded"
+        and floor_z is not None
+        and value3 is not None
+        and math.isfinite(depth_bottom)
+        and abs(depth_bottom - value3) <= max(_SILL_TOL_M, _SILL_TOL_FRACTION * value3)
+    )
+    if sill:
+        assert floor_z is not None
+        hidden = _hidden_strip(e, 1, -1, depth_bottom)
+        gap = bottom - floor_z - hidden
+        checks.append(
+            Check(
+                4,
+                "on_floor",
+                gap,
+                params.max_floor_gap_m,
+                gap <= params.max_floor_gap_m,
+                params.max_floor_gap_m - gap,
+                "m",
+                f"bottom edge hidden by the wall face {gap:+.2f} m above the floor "
+                f"(after {hidden:.2f} m it can hide)",
+            )
+        )
+    elif e.clipped.get("bottom") or floor_z is None:
         why = "bottom edge not seen" if e.clipped.get("bottom") else "no floor in view"
         checks.append(Check(4, "on_floor", None, params.max_floor_gap_m, True, None, "m", why))
     else:

@@ -170,3 +170,32 @@ def test_the_wall_beyond_the_door_supports_it_in_one_plane_when_unsegmented(
     missed = _far_wall_unsegmented(base, xy[1]).decision
     assert not missed.closed_door
     assert "between_walls" in missed.reason
+
+
+def test_a_recess_above_a_sill_seen_from_below_is_not_a_door() -> None:
+    from scenes import Rect
+
+    # an opening 0.8 m wide from 0.9 m up (its top out of view), 0.25 m deep: seen from a
+    # sensor 0.6 m high the sill's edge hides the bottom of the back, so the bottom edge is
+    # not seen; the wall face hiding it says the wall runs on below, unlike at a door's foot
+    w2, sill, deep, top = 0.4, 0.9, 0.25, 3.0
+    rects = [
+        Rect(2, 0.0, (-2.0, -3.0), (8.0, 3.0)),  # floor
+        Rect(0, 0.0, (w2, 0.0), (3.0, top)),  # wall left of the opening
+        Rect(0, 0.0, (-3.0, 0.0), (-w2, top)),  # wall right of it
+        Rect(0, 0.0, (-w2, 0.0), (w2, sill)),  # wall below the sill
+        Rect(2, sill, (0.0, -w2), (deep, w2)),  # the sill
+        Rect(1, w2, (0.0, sill), (deep, top)),  # jambs
+        Rect(1, -w2, (0.0, sill), (deep, top)),
+        Rect(0, deep, (-w2, sill), (w2, top)),  # the back
+    ]
+    xy = robot_at(3.0, 90.0)
+    psi = heading_towards(xy)
+    pts = render(rects, xy, psi, sensor_height=0.6, noise_m=0.004)
+    d = detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision
+    assert not d.closed_door
+    back = [c for c in d.candidates if c.checks[2].passed]  # the back: 0.25 m behind the wall
+    assert back
+    on_floor = next(k for k in back[0].checks if k.name == "on_floor")
+    assert not on_floor.passed and "wall face" in on_floor.detail
+    assert on_floor.value == pytest.approx(sill, abs=0.1)
