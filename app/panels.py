@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import viser
+from viser._messages import RunJavascriptMessage
 
 from rbcdd.errors import ParamError
 from rbcdd.params import STAGE_PARAMS, Params, field_specs
@@ -32,6 +33,29 @@ MAX_CANDIDATE_TABLES = 5
 """Rule tables shown in the verdict panel (best candidates first); the rest are listed."""
 
 PASS, FAIL = "✓ pass", "✗ FAIL"
+
+SLIDER_KEYS_JS = """(() => {
+  if (window.__rbcddSliderKeys) return;
+  window.__rbcddSliderKeys = true;
+  const arrows = new Set(["ArrowLeft", "ArrowRight", "ArrowUp", "ArrowDown"]);
+  document.documentElement.addEventListener("keydown", (event) => {
+    const t = event.target;
+    if (arrows.has(event.code) && t instanceof Element && t.getAttribute("role") === "slider") {
+      event.stopPropagation();
+    }
+  });
+})();"""
+"""Keeps the arrow keys of a focused slider thumb away from viser's camera keys.
+
+viser's client (``src/CameraControls.tsx``) listens for keydown on ``document`` and turns the
+arrow keys into camera rotation unless the target is an INPUT, TEXTAREA, SELECT or editable
+element (``src/utils/isFormElement.ts``). A slider thumb is a ``<div role="slider">``, so every
+arrow-key step of a slider also swung the camera, and under software WebGL the frames of that
+motion held the page's main thread for 0.3-0.6 s before the new verdict could be shown. The
+slider handles the key first (React listens on the app's root element, below ``<html>``); this
+listener on ``<html>`` then stops the event before it reaches ``document``. Idempotent: viser
+replays it to every (re)connecting client.
+"""
 
 
 # --------------------------------------------------------------------------------------------
@@ -148,6 +172,15 @@ def gui_value(spec: ControlSpec, value: Any) -> Any:
     if spec.kind in ("slider", "number"):
         return int(value) if spec.is_int else float(value)
     return value
+
+
+def keep_slider_keys_off_camera(server: viser.ViserServer) -> None:
+    """Send :data:`SLIDER_KEYS_JS` to every browser, now and on each later connection.
+
+    It goes through viser's own message for running client JavaScript (the one
+    ``gui.add_plotly`` uses to load plotly.js); viser keeps that message for replay.
+    """
+    server._websock_server.queue_message(RunJavascriptMessage(source=SLIDER_KEYS_JS))
 
 
 def set_value(handle: Any, value: Any) -> None:

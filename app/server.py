@@ -195,6 +195,7 @@ class DebuggerApp:
         # desktops) seconds of start-up and much of each frame; flat role tints need neither
         server.scene.configure_environment_map(None)
         server.scene.configure_default_lights(enabled=True, cast_shadow=False)
+        panels.keep_slider_keys_off_camera(server)
         self.layers = SceneLayers(server.scene, self._picked)
         self._build_gui()
         self.worker: Worker[Request, Outcome] = Worker(self._compute, self._apply, self._failed)

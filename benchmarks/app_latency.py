@@ -5,14 +5,18 @@ in-process on a free port, opens it in Debian's chromium (headless, through Play
 for the page to settle, then changes two thresholds one step at a time, back and forth: a
 decision threshold (``rules.width_tol_m``: only the rules stage re-runs) and a segmentation
 threshold (``segment.smoothness_deg``: segment, planes, extents and rules re-run). Each is
-changed two ways: typed into the slider's number box, and stepped with the arrow keys on the
-slider's thumb.
+changed three ways: typed into the slider's number box, stepped with the arrow keys on the
+slider's thumb, and dragged with the mouse (press on the thumb, a few moves about 30 ms apart
+as a hand makes them, release).
 
-The time is measured inside the page, from the edit (the ``input`` event of the box, or the
-``keydown`` on the thumb) to the moment the verdict panel shows the run that change caused (a
-``MutationObserver``), so it covers the websocket both ways, the worker, the pipeline, the
-scene and panel updates and the browser's own work. The server-side share (pipeline plus layer
-planning) is reported beside it. Prints a markdown table of medians over ``--changes`` changes.
+The time is measured inside the page, from the edit to the moment the verdict panel shows the
+run that change caused (a ``MutationObserver``), so it covers the websocket both ways, the
+worker, the pipeline, the scene and panel updates and the browser's own work. The edit is the
+``input`` event of the box, the ``keydown`` on the thumb, or for a drag the ``mouseup`` (the
+table also gives, for drags, the time from the thumb's last value change, which comes a move
+before the release). Runs that a drag's intermediate values caused are shown on the way; only
+the run of the final value counts. The server-side share (pipeline plus layer planning) is
+reported beside it. Prints a markdown table of medians over ``--changes`` changes.
 """
 
 from __future__ import annotations
@@ -38,22 +42,31 @@ CHROMIUM_ARGS = [
 TARGETS_MS = {"rules.width_tol_m": 150.0, "segment.smoothness_deg": 400.0}
 
 _INSTRUMENT = """() => {
-  window.__lat = {expect: null, t0: null, t1: null};
+  window.__lat = {expect: null, t0: null, t1: null, seen: [], up: null, moved: null};
   const start = () => {
     const L = window.__lat;
     if (L.expect !== null && L.t0 === null) L.t0 = performance.now();
   };
   document.addEventListener('keydown', start, true);
   document.addEventListener('input', start, true);
-  const check = () => {
+  document.addEventListener('mouseup', () => { window.__lat.up = performance.now(); }, true);
+  let last = null;
+  const check = (records) => {
     const L = window.__lat;
-    if (L.expect === null || L.t1 !== null) return;
+    const now = performance.now();
+    for (const r of records || []) {
+      if (r.type === 'attributes' && r.attributeName === 'aria-valuenow') L.moved = now;
+    }
     const h = document.querySelector('h3');
     const block = h && h.parentElement;
-    if (block && block.textContent.includes(L.expect)) L.t1 = performance.now();
+    const text = block ? block.textContent : '';
+    if (text !== last) { last = text; L.seen.push([now, text]); }
+    if (L.expect === null || L.t1 !== null) return;
+    if (text.includes(L.expect)) L.t1 = now;
   };
-  new MutationObserver(check).observe(
-    document.body, {subtree: true, childList: true, characterData: true});
+  new MutationObserver(check).observe(document.body, {
+    subtree: true, childList: true, characterData: true,
+    attributes: true, attributeFilter: ['aria-valuenow']});
 }"""
 
 _FPS = """() => new Promise(done => {
@@ -84,27 +97,92 @@ def _settle(page: Any, min_fps: float = 15.0, limit_s: float = 40.0) -> float:
     return fps
 
 
+DRAG_MOVES = 6
+"""Mouse moves per drag."""
+DRAG_MOVE_PX = 4
+"""Pixels per move."""
+DRAG_MOVE_MS = 30
+"""Pause between moves (a hand's pointer events come some 30 ms apart)."""
+
+
+def _expect(dotted: str, value: Any) -> str:
+    """The part of the headline's run note that names the run a change to ``value`` caused."""
+    return f"{dotted} = {value} ·"
+
+
+def _drag(
+    page: Any, handle: Any, thumb: Any, spec: Any, rightwards: bool
+) -> tuple[float, float, float]:
+    """Drag the thumb; return (ms from release, ms from the last value change, server ms)."""
+    from app.panels import coerce
+
+    section, name = spec.dotted.split(".")
+    thumb.scroll_into_view_if_needed()
+    box = thumb.bounding_box()
+    x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.evaluate(
+        "() => { window.__lat = {...window.__lat, expect: null, t0: null, t1: null, seen: [], "
+        "up: null, moved: null}; }"
+    )
+    page.mouse.move(x, y)
+    page.mouse.down()
+    sign = 1 if rightwards else -1
+    for k in range(1, DRAG_MOVES + 1):
+        page.wait_for_timeout(DRAG_MOVE_MS)
+        page.mouse.move(x + sign * k * DRAG_MOVE_PX, y)
+    page.mouse.up()
+    final = coerce(spec, float(thumb.get_attribute("aria-valuenow")))
+    expect = _expect(spec.dotted, final)
+    page.wait_for_function(
+        "e => window.__lat.seen.some(([, text]) => text.includes(e))", arg=expect, timeout=60_000
+    )
+    seen, up, moved = page.evaluate(
+        "() => [window.__lat.seen, window.__lat.up, window.__lat.moved]"
+    )
+    t1 = next(t for t, text in seen if expect in text)
+    handle.app.wait_idle(30)
+    shown = handle.app.shown
+    assert getattr(getattr(handle.app.params, section), name) == final, "drag lost its last value"
+    server = float(shown.compute_ms) if shown is not None else float("nan")
+    # a run shown before the release (the last moves did not change the value) counts as 0
+    return max(0.0, float(t1) - float(up)), max(0.0, float(t1) - float(moved)), server
+
+
 def measure(
     page: Any, handle: Any, dotted: str, changes: int, how: str
-) -> tuple[list[float], list[float]]:
-    """Browser-observed and server-side milliseconds of ``changes`` one-step changes.
+) -> tuple[list[float], list[float], list[float]]:
+    """Browser-observed and server-side milliseconds of ``changes`` changes.
 
-    ``how`` is "typed" (into the slider's number box) or "keys" (arrow keys on its thumb).
+    ``how`` is "typed" (one step typed into the slider's number box), "keys" (one arrow-key
+    step on its thumb) or "drag" (a mouse drag of the thumb over several steps, alternately
+    right and left). Returns the milliseconds from the edit (for a drag: the release), for a
+    drag also from the thumb's last value change (empty otherwise), and the server's share.
     """
     from app.panels import coerce, control_specs
 
     spec = next(s for s in control_specs() if s.dotted == dotted)
-    assert spec.step is not None
+    assert spec.step is not None and spec.lo is not None and spec.hi is not None
     section, name = dotted.split(".")
     page.get_by_role("tab", name="Parameters").click()
     thumb, box = _slider(page, name)
     browser_ms: list[float] = []
+    last_change_ms: list[float] = []
     server_ms: list[float] = []
+    if how == "drag":
+        current = getattr(getattr(handle.app.params, section), name)
+        first_right = current < (spec.lo + spec.hi) / 2
+        for i in range(changes):
+            up_ms, moved_ms, s_ms = _drag(page, handle, thumb, spec, first_right == (i % 2 == 0))
+            browser_ms.append(up_ms)
+            last_change_ms.append(moved_ms)
+            server_ms.append(s_ms)
+            page.wait_for_timeout(300)
+        return browser_ms, last_change_ms, server_ms
     for i in range(changes):
         current = getattr(getattr(handle.app.params, section), name)
         key, sign = ("ArrowRight", 1) if i % 2 == 0 else ("ArrowLeft", -1)
         value = coerce(spec, current + sign * spec.step)
-        expect = f"{dotted} = {value} ·"
+        expect = _expect(dotted, value)
         if how == "keys":
             thumb.focus()
         page.evaluate(
@@ -121,7 +199,7 @@ def measure(
         shown = handle.app.shown
         server_ms.append(float(shown.compute_ms) if shown is not None else float("nan"))
         page.wait_for_timeout(300)
-    return browser_ms, server_ms
+    return browser_ms, last_change_ms, server_ms
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -162,25 +240,29 @@ def main(argv: list[str] | None = None) -> int:
             handle.app.wait_idle(60)
             fps = _settle(page)
             page.evaluate(_INSTRUMENT)
-            for how in ("typed", "keys"):
+            for how in ("typed", "keys", "drag"):
                 for dotted in TARGETS_MS:
-                    b_ms, s_ms = measure(page, handle, dotted, args.changes, how)
-                    rows.append((dotted, how, b_ms, s_ms))
+                    b_ms, m_ms, s_ms = measure(page, handle, dotted, args.changes, how)
+                    rows.append((dotted, how, b_ms, m_ms, s_ms))
             browser.close()
     finally:
         handle.stop()
     scan = Path(args.scan).name
     print(f"\nApp latency on {scan}: {args.width}x{args.height} viewport, headless chromium")
     print(f"(software WebGL), {fps:.0f} fps idle rendering; medians of {args.changes} changes\n")
-    print("| control change | input | stages re-run | on screen ms | p90 ms | server ms | target |")
-    print("|---|---|---|---|---|---|---|")
-    for dotted, how, b_ms, s_ms in rows:
+    print(
+        "| control change | input | stages re-run | on screen ms | p90 ms | "
+        "from last value ms | server ms | target |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    inputs = {"typed": "number box", "keys": "slider keys", "drag": "mouse drag (release)"}
+    for dotted, how, b_ms, m_ms, s_ms in rows:
         stages = "rules" if dotted.startswith("rules.") else "segment → rules"
         p90 = sorted(b_ms)[max(0, round(0.9 * len(b_ms)) - 1)]
+        moved = f"{statistics.median(m_ms):.0f}" if m_ms else "–"
         print(
-            f"| {dotted} | {'number box' if how == 'typed' else 'slider keys'} | {stages} | "
-            f"{statistics.median(b_ms):.0f} | {p90:.0f} | {statistics.median(s_ms):.0f} | "
-            f"< {TARGETS_MS[dotted]:.0f} |"
+            f"| {dotted} | {inputs[how]} | {stages} | {statistics.median(b_ms):.0f} | {p90:.0f} | "
+            f"{moved} | {statistics.median(s_ms):.0f} | < {TARGETS_MS[dotted]:.0f} |"
         )
     return 0
 

@@ -2,8 +2,10 @@
 
 One app (port 0, in-process) and one page serve the whole module, in order: the layers and
 their toggles, the verdicts of a closed-door and a no-door scan (with the README's screenshots),
-a decision threshold moved past the measured value, two pages sharing one session, a click on
-a plane, loading another scan, a corrupt upload, a bad parameter file, and a clean stop.
+a decision threshold moved past the measured value, a slider stepped with the arrow keys (which
+must not turn the camera), two pages sharing one session, a click on a plane, loading another
+scan, a corrupt upload, a bad parameter file, the scene snapshots (HTML and ``.viser``)
+downloaded and opened, a simulated scan, and a clean stop.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from app.layers import CLOUD_DEPS, LAYER_TITLES, LAYERS
+from app.layers import CLOUD_DEPS, LAYER_TITLES, LAYERS, verdict_text
 from app.server import AppHandle, serve
 from app.sources import ASSETS_DIR
 from rbcdd.params import Params, parse_params_toml
@@ -77,6 +79,45 @@ def control(page: Any, label: str) -> Any:
     if "Slider" in (target.get_attribute("class") or ""):
         return target.locator("xpath=following-sibling::div//input").first
     return target
+
+
+def slider_thumb(page: Any, label: str) -> Any:
+    """The keyboard-focusable thumb of the slider labelled ``label``."""
+    lab = page.locator("label").filter(has_text=re.compile(f"^{re.escape(label)}$")).first
+    return page.locator(f"[id='{lab.get_attribute('for')}']").get_by_role("slider")
+
+
+def camera_position(app: AppHandle) -> np.ndarray:
+    """Where the (only) browser's camera is, as it last told the server."""
+    clients = list(app.server.get_clients().values())
+    assert len(clients) == 1, "one page is expected to be connected"
+    return np.array(clients[0].camera.position, dtype=np.float64)
+
+
+def recorded_verdict(recording: bytes) -> str | None:
+    """The text of the ``/verdict`` label in a ``.viser`` recording (None if it has none).
+
+    The format is viser's: the uncompressed size (8 bytes, little-endian), then one zstd frame
+    holding the msgpack length (8 bytes), the msgpack metadata and the binary buffers.
+    """
+    import msgspec
+    import zstandard
+
+    size = int.from_bytes(recording[:8], "little")
+    inner = zstandard.ZstdDecompressor().decompress(recording[8:], max_output_size=size)
+    assert len(inner) == size
+    n = int.from_bytes(inner[:8], "little")
+    meta = msgspec.msgpack.decode(inner[8 : 8 + n])
+    assert isinstance(meta, dict) and meta["messages"], "an empty recording"
+    text = None
+    for _, message in meta["messages"]:
+        if message.get("name") != "/verdict":
+            continue
+        if message.get("type") == "LabelMessage":
+            text = message["props"]["text"]
+        elif "text" in message.get("updates", {}):
+            text = message["updates"]["text"]
+    return text
 
 
 def set_number(page: Any, label: str, value: float) -> None:
@@ -169,6 +210,38 @@ def test_decision_threshold_past_the_measured_value_flips_the_verdict(
     wait_text(page, f"rules.width_tol_m = {tol:g}")
     set_number(page, "width_tol_m", 0.2)
     page.get_by_text("Verdict: CLOSED DOOR").wait_for()
+
+
+def test_arrow_keys_step_a_slider_and_leave_the_camera_alone(page: Any, app: AppHandle) -> None:
+    idle(app)
+    step = 0.01  # rules.width_tol_m's slider step
+    start = app.app.params.rules.width_tol_m
+    page.wait_for_timeout(1000)  # let the camera settle (its position reaches the server)
+    before = camera_position(app)
+    open_tab(page, "Parameters")
+    thumb = slider_thumb(page, "width_tol_m")
+    thumb.focus()
+    page.keyboard.down("ArrowRight")  # held for a while: viser turns the camera while a key is held
+    page.wait_for_timeout(400)
+    page.keyboard.up("ArrowRight")
+    wait_text(page, f"rules.width_tol_m = {round(start + step, 9)}")
+    idle(app)
+    assert app.app.params.rules.width_tol_m == pytest.approx(start + step)
+    page.wait_for_timeout(1000)
+    np.testing.assert_allclose(camera_position(app), before, atol=1e-6)
+    thumb.press("ArrowLeft")
+    wait_text(page, f"rules.width_tol_m = {start}")
+    # the same key held on the page itself still turns the camera: only sliders keep it
+    page.evaluate("() => document.activeElement && document.activeElement.blur()")
+    page.keyboard.down("ArrowRight")
+    page.wait_for_timeout(400)
+    page.keyboard.up("ArrowRight")
+    deadline = time.monotonic() + 20
+    while np.allclose(camera_position(app), before, atol=1e-3) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not np.allclose(camera_position(app), before, atol=1e-3), "keyboard camera is broken"
+    idle(app)
+    assert app.app.params.rules.width_tol_m == start
 
 
 def test_two_pages_see_the_same_change(browser: Any, page: Any, app: AppHandle) -> None:
@@ -312,6 +385,68 @@ def test_bad_parameter_file_shows_the_param_error(page: Any, app: AppHandle) -> 
         page.get_by_role("button", name="Save params (TOML)").click()
     saved = Path(download.value.path()).read_text(encoding="utf-8")
     assert parse_params_toml(saved, "download") == app.app.params
+
+
+def test_snapshot_buttons_download_the_scene(
+    browser: Any, page: Any, app: AppHandle, tmp_path: Path
+) -> None:
+    idle(app)
+    shown = app.app.shown
+    assert shown is not None
+    label = shown.request.source.label
+    expected = verdict_text(shown.result, label)
+    stem = f"{Path(label).stem}_{'closed_door' if shown.result.decision.closed_door else 'no_door'}"
+    open_tab(page, "Scene")
+    with page.expect_download() as download:
+        page.get_by_role("button", name="Save scene (.viser)").click()
+    assert download.value.suggested_filename == f"{stem}.viser"
+    recording = Path(download.value.path()).read_bytes()
+    assert recorded_verdict(recording) == expected
+    with page.expect_download() as download:
+        page.get_by_role("button", name="Save scene (HTML)").click()
+    assert download.value.suggested_filename == f"{stem}.html"
+    html = tmp_path / download.value.suggested_filename
+    download.value.save_as(html)
+    assert "__VISER_EMBED_DATA__" in html.read_text(encoding="utf-8")
+    # the page stands alone: opened from disk, with no server, it shows the scene and verdict
+    viewer = browser.new_page(viewport={"width": 800, "height": 600})
+    try:
+        viewer.goto(html.as_uri())
+        viewer.wait_for_function(
+            "() => window.__viserSceneTree && '/verdict' in window.__viserSceneTree.getState()",
+            timeout=TIMEOUT_MS,
+        )
+        nodes = viewer.evaluate("() => Object.keys(window.__viserSceneTree.getState())")
+        assert "/layers/boxes/edges" in nodes and "/layers/aligned/points" in nodes
+        text = viewer.evaluate(
+            "() => window.__viserSceneTree.getState()['/verdict'].message.props.text"
+        )
+        assert text == expected
+    finally:
+        viewer.close()
+
+
+def test_simulate_button_shows_a_simulated_scan(page: Any, app: AppHandle) -> None:
+    from app.scenario import Scenario, simulator
+
+    if simulator()[0] is None:
+        pytest.skip("simulator not available")
+    idle(app)
+    open_tab(page, "Scenario")
+    control(page, "state").click()
+    page.get_by_role("option", name="wall", exact=True).click()
+    expected = Scenario(state="wall").label
+    page.get_by_role("button", name="Simulate scan").click()
+    page.locator("h3", has_text="Verdict:").locator("xpath=..").get_by_text(
+        expected, exact=True
+    ).wait_for()
+    idle(app)
+    shown = app.app.shown
+    assert shown is not None and shown.request.source.label == expected
+    assert shown.result.scan.sidecar["label"] == "wall"
+    word = "CLOSED DOOR" if shown.result.decision.closed_door else "no closed door"
+    assert f"Verdict: {word}" in headline(page)
+    assert expected in app.app.scan_pick.options, "a shown simulation joins the scan list"
 
 
 def _threads() -> set[threading.Thread]:
