@@ -11,7 +11,9 @@ a folder given on the command line (previous / next), a browser upload, the simu
 Everything lives on the server-level GUI and scene, so several browsers see one shared session:
 a slider moved in one shows up in all. GUI callbacks only record what was asked for and wake
 the worker (:mod:`app.worker`); the worker computes outside ``server.atomic()`` and applies the
-newest result inside one short atomic block.
+newest result in two short atomic blocks: the panels (verdict, tables), then the scene, so
+that the browser can show the verdict before it has drawn the 3D frame (see
+:meth:`DebuggerApp._draw`).
 
 Who may read what: the server binds 127.0.0.1 unless ``--host`` says otherwise (and then warns
 that anyone who can reach the port can read the served scans). Every path a client can choose
@@ -78,6 +80,8 @@ PIPELINE_CACHE_SIZE = 4
 """Pipelines (with their stage caches) kept for recently shown scans."""
 
 NOTIFY_SECONDS = 10.0
+PANELS_LEAD_TIMEOUT_S = 0.05
+"""Longest wait for the panels' websocket message to leave before the scene's is queued, s."""
 NoticeColor = Literal["red", "orange", "yellow", "green", "blue", "gray"]
 UPLOAD_SUFFIXES = (".pcd", ".ply", ".npz", ".xyz")
 DEFAULT_MAX_UPLOAD_MB = 64.0
@@ -635,7 +639,7 @@ class DebuggerApp:
         choices = panels.plane_choices(result)
         # Held from the check to the end of the drawing: a request submitted meanwhile (which
         # needs this lock) cannot slip in between, so a superseded result is never shown.
-        # Callbacks wait at most one atomic block; atomic() itself takes no lock.
+        # Callbacks wait at most the two atomic blocks of _draw; atomic() itself takes no lock.
         with self._lock:
             if not self.worker.is_current(generation):
                 return False
@@ -665,9 +669,17 @@ class DebuggerApp:
         choices: tuple[str, ...],
         choice: str,
     ) -> None:
+        """Show an outcome: the panels in one atomic block, then the scene in another.
+
+        viser's client applies a websocket message that touches only the GUI as soon as it
+        arrives, but holds one that touches the scene for its next 3D frame and puts the new
+        text on screen only with that frame (``src/messageQueue.ts``: ``enqueueMessages``;
+        ``src/MessageHandler.tsx``: ``FrameSynchronizedMessageHandler``). Under software WebGL
+        such a frame takes 250-450 ms, so the verdict goes first, in its own message, and the
+        boxes follow a frame later.
+        """
         result, label = outcome.result, outcome.request.source.label
         with self.server.atomic():
-            self.layers.commit(outcome.plan)
             self.headline.content = headline
             self.verdict_md.content = verdict
             self.timings_md.content = timings
@@ -679,12 +691,33 @@ class DebuggerApp:
                 panels.set_value(self.scan_pick, label)
             if tuple(self.plane_pick.options) != choices:
                 self.plane_pick.options = choices
+        self._wait_sent(PANELS_LEAD_TIMEOUT_S)
+        with self.server.atomic():
+            self.layers.commit(outcome.plan)
             if self.plane_pick.value != choice:
-                panels.set_value(self.plane_pick, choice)
+                panels.set_value(self.plane_pick, choice)  # its callback shows the details
             else:
                 self._plane_chosen()
             if outcome.plan.camera is not None:
                 self._move_cameras(*outcome.plan.camera)
+
+    def _wait_sent(self, timeout: float) -> None:
+        """Return once every browser's connection has taken the messages queued so far.
+
+        Then the next messages travel in a websocket message of their own (viser groups what
+        is queued between two sends). Gives up after ``timeout`` seconds (a slow connection
+        gets both in one message, as before).
+        """
+        self.server.flush()
+        # viser 1.1's broadcast buffer: each connection's cursor is the id of the last message
+        # it has taken for sending
+        buffer = self.server._websock_server.get_message_buffer()
+        last = buffer.message_counter - 1
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if all(cursor >= last for cursor in tuple(buffer.generator_cursors.values())):
+                return
+            time.sleep(0.001)
 
     def _move_cameras(self, position: Any, look_at: Any) -> None:
         pos = np.asarray(position, dtype=np.float64)

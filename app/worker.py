@@ -54,7 +54,7 @@ class Worker(Generic[Req, Res]):
         ``cancelled()`` where it can stop early and then raise
         :class:`rbcdd.pipeline.Cancelled`.
     apply : ``apply(result, generation)``; runs on the worker thread, only for the newest
-        request; it should show the result in one short ``server.atomic()`` block, and call
+        request; it should show the result in short ``server.atomic()`` blocks, and call
         :meth:`note_applied` while it is sure the generation is still the newest.
     on_error : ``on_error(exc, request, generation)`` for a compute (or an apply) that raised
         anything other than :class:`~rbcdd.pipeline.Cancelled`; called only if that request is

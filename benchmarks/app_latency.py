@@ -2,21 +2,23 @@
 
 Run with ``python -m benchmarks.app_latency [--changes N] [--scan PATH]``. It starts the app
 in-process on a free port, opens it in Debian's chromium (headless, through Playwright), waits
-for the page to settle, then changes two thresholds one step at a time, back and forth: a
-decision threshold (``rules.width_tol_m``: only the rules stage re-runs) and a segmentation
-threshold (``segment.smoothness_deg``: segment, planes, extents and rules re-run). Each is
-changed three ways: typed into the slider's number box, stepped with the arrow keys on the
-slider's thumb, and dragged with the mouse (press on the thumb, a few moves about 30 ms apart
-as a hand makes them, release).
+for the page to settle, then changes two thresholds back and forth: a decision threshold
+(``rules.width_tol_m``: only the rules stage re-runs) and a segmentation threshold
+(``segment.smoothness_deg``: segment, planes, extents and rules re-run). Each is changed three
+ways: one step typed into the slider's number box, one step with an arrow key on the slider's
+thumb, and a mouse drag of the thumb (press on it, six moves of 4 px some 30 ms apart as a
+hand makes them, release).
 
-The time is measured inside the page, from the edit to the moment the verdict panel shows the
-run that change caused (a ``MutationObserver``), so it covers the websocket both ways, the
-worker, the pipeline, the scene and panel updates and the browser's own work. The edit is the
-``input`` event of the box, the ``keydown`` on the thumb, or for a drag the ``mouseup`` (the
-table also gives, for drags, the time from the thumb's last value change, which comes a move
-before the release). Runs that a drag's intermediate values caused are shown on the way; only
-the run of the final value counts. The server-side share (pipeline plus layer planning) is
-reported beside it. Prints a markdown table of medians over ``--changes`` changes.
+Times are taken inside the page. The start is the browser's timestamp of the edit's event (the
+box's ``input``, the thumb's ``keydown``, or a drag's ``mouseup``), so input waiting for a busy
+page counts. "In the DOM" is when the headline's run note names the run the change caused (a
+``MutationObserver``); "on screen" is the next animation frame after that, which the browser
+only starts once the frame holding the new text has been drawn: when the same batch of updates
+also changed the 3D scene, that frame waits for the software WebGL renderer. For a drag, the
+runs its intermediate values caused show on the way; only the run of the final value counts,
+and the table also gives the time from the thumb's last value change (a move before the
+release). The server's share (pipeline plus layer planning) is reported beside it. Prints a
+markdown table of medians over ``--changes`` changes; the page rests 300 ms between changes.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import argparse
 import statistics
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -40,34 +43,46 @@ CHROMIUM_ARGS = [
     "--no-first-run",
 ]
 TARGETS_MS = {"rules.width_tol_m": 150.0, "segment.smoothness_deg": 400.0}
+REST_MS = 300
+"""Pause between two changes."""
+DRAG_MOVES = 6
+"""Mouse moves per drag."""
+DRAG_MOVE_PX = 4
+"""Pixels per move."""
+DRAG_MOVE_MS = 30
+"""Pause between moves (a hand's pointer events come some 30 ms apart)."""
 
+# window.__lat: `edit` (timestamp of the first keydown / input after `armed`), `up` (of the last
+# mouseup), `moved` (last change of a slider thumb's value), and `seen`: one [DOM time, text,
+# next frame's time] per new text of the headline block.
 _INSTRUMENT = """() => {
-  window.__lat = {expect: null, t0: null, t1: null, seen: [], up: null, moved: null};
-  const start = () => {
+  window.__lat = {armed: false, edit: null, up: null, moved: null, seen: []};
+  const edit = (e) => {
     const L = window.__lat;
-    if (L.expect !== null && L.t0 === null) L.t0 = performance.now();
+    if (L.armed && L.edit === null) L.edit = e.timeStamp;
   };
-  document.addEventListener('keydown', start, true);
-  document.addEventListener('input', start, true);
-  document.addEventListener('mouseup', () => { window.__lat.up = performance.now(); }, true);
+  document.addEventListener('keydown', edit, true);
+  document.addEventListener('input', edit, true);
+  document.addEventListener('mouseup', (e) => { window.__lat.up = e.timeStamp; }, true);
   let last = null;
-  const check = (records) => {
+  new MutationObserver((records) => {
     const L = window.__lat;
     const now = performance.now();
-    for (const r of records || []) {
-      if (r.type === 'attributes' && r.attributeName === 'aria-valuenow') L.moved = now;
-    }
+    for (const r of records) if (r.attributeName === 'aria-valuenow') L.moved = now;
     const h = document.querySelector('h3');
-    const block = h && h.parentElement;
-    const text = block ? block.textContent : '';
-    if (text !== last) { last = text; L.seen.push([now, text]); }
-    if (L.expect === null || L.t1 !== null) return;
-    if (text.includes(L.expect)) L.t1 = now;
-  };
-  new MutationObserver(check).observe(document.body, {
+    const text = h && h.parentElement ? h.parentElement.textContent : '';
+    if (text === last) return;
+    last = text;
+    const entry = [now, text, null];
+    L.seen.push(entry);
+    requestAnimationFrame(() => { entry[2] = performance.now(); });
+  }).observe(document.body, {
     subtree: true, childList: true, characterData: true,
     attributes: true, attributeFilter: ['aria-valuenow']});
 }"""
+
+_RESET = """() => { window.__lat = {...window.__lat, armed: true, edit: null, up: null,
+                                  moved: null, seen: []}; }"""
 
 _FPS = """() => new Promise(done => {
   let n = 0; const t0 = performance.now();
@@ -75,6 +90,19 @@ _FPS = """() => new Promise(done => {
                        else done(n * 1000 / (performance.now() - t0)); };
   requestAnimationFrame(tick);
 })"""
+
+
+@dataclass
+class Sample:
+    """One change: milliseconds from its start to the verdict on screen and in the DOM.
+
+    ``from_value_ms`` is, for drags, from the thumb's last value change to on screen.
+    """
+
+    screen_ms: float
+    dom_ms: float
+    from_value_ms: float | None
+    server_ms: float
 
 
 def _slider(page: Any, label: str) -> tuple[Any, Any]:
@@ -97,33 +125,43 @@ def _settle(page: Any, min_fps: float = 15.0, limit_s: float = 40.0) -> float:
     return fps
 
 
-DRAG_MOVES = 6
-"""Mouse moves per drag."""
-DRAG_MOVE_PX = 4
-"""Pixels per move."""
-DRAG_MOVE_MS = 30
-"""Pause between moves (a hand's pointer events come some 30 ms apart)."""
-
-
 def _expect(dotted: str, value: Any) -> str:
     """The part of the headline's run note that names the run a change to ``value`` caused."""
     return f"{dotted} = {value} ·"
 
 
-def _drag(
-    page: Any, handle: Any, thumb: Any, spec: Any, rightwards: bool
-) -> tuple[float, float, float]:
-    """Drag the thumb; return (ms from release, ms from the last value change, server ms)."""
+def _collect(page: Any, handle: Any, expect: str, start: str) -> Sample:
+    """Wait for the run named ``expect`` on screen; time it from ``window.__lat[start]``."""
+    page.wait_for_function(
+        "e => window.__lat.seen.some(([, text, frame]) => text.includes(e) && frame !== null)",
+        arg=expect,
+        timeout=60_000,
+    )
+    lat = page.evaluate("() => window.__lat")
+    dom, _, frame = next(entry for entry in lat["seen"] if expect in entry[1])
+    t0 = float(lat[start])
+    handle.app.wait_idle(30)
+    shown = handle.app.shown
+    moved = lat["moved"]
+    return Sample(
+        # a drag's final run can be on screen before the release (its last moves changed
+        # nothing); that counts as 0
+        screen_ms=max(0.0, float(frame) - t0),
+        dom_ms=max(0.0, float(dom) - t0),
+        from_value_ms=None if start != "up" or moved is None else float(frame) - float(moved),
+        server_ms=float(shown.compute_ms) if shown is not None else float("nan"),
+    )
+
+
+def _drag(page: Any, handle: Any, thumb: Any, spec: Any, rightwards: bool) -> Sample:
+    """Drag the thumb by ``DRAG_MOVES`` moves, then time the run of the value it ends on."""
     from app.panels import coerce
 
     section, name = spec.dotted.split(".")
     thumb.scroll_into_view_if_needed()
     box = thumb.bounding_box()
     x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
-    page.evaluate(
-        "() => { window.__lat = {...window.__lat, expect: null, t0: null, t1: null, seen: [], "
-        "up: null, moved: null}; }"
-    )
+    page.evaluate(_RESET)
     page.mouse.move(x, y)
     page.mouse.down()
     sign = 1 if rightwards else -1
@@ -132,31 +170,17 @@ def _drag(
         page.mouse.move(x + sign * k * DRAG_MOVE_PX, y)
     page.mouse.up()
     final = coerce(spec, float(thumb.get_attribute("aria-valuenow")))
-    expect = _expect(spec.dotted, final)
-    page.wait_for_function(
-        "e => window.__lat.seen.some(([, text]) => text.includes(e))", arg=expect, timeout=60_000
-    )
-    seen, up, moved = page.evaluate(
-        "() => [window.__lat.seen, window.__lat.up, window.__lat.moved]"
-    )
-    t1 = next(t for t, text in seen if expect in text)
-    handle.app.wait_idle(30)
-    shown = handle.app.shown
+    sample = _collect(page, handle, _expect(spec.dotted, final), "up")
     assert getattr(getattr(handle.app.params, section), name) == final, "drag lost its last value"
-    server = float(shown.compute_ms) if shown is not None else float("nan")
-    # a run shown before the release (the last moves did not change the value) counts as 0
-    return max(0.0, float(t1) - float(up)), max(0.0, float(t1) - float(moved)), server
+    return sample
 
 
-def measure(
-    page: Any, handle: Any, dotted: str, changes: int, how: str
-) -> tuple[list[float], list[float], list[float]]:
-    """Browser-observed and server-side milliseconds of ``changes`` changes.
+def measure(page: Any, handle: Any, dotted: str, changes: int, how: str) -> list[Sample]:
+    """``changes`` changes of the slider ``dotted``, each timed.
 
     ``how`` is "typed" (one step typed into the slider's number box), "keys" (one arrow-key
-    step on its thumb) or "drag" (a mouse drag of the thumb over several steps, alternately
-    right and left). Returns the milliseconds from the edit (for a drag: the release), for a
-    drag also from the thumb's last value change (empty otherwise), and the server's share.
+    step on its thumb) or "drag" (a mouse drag of the thumb over several steps); the changes
+    go alternately up and down.
     """
     from app.panels import coerce, control_specs
 
@@ -165,41 +189,29 @@ def measure(
     section, name = dotted.split(".")
     page.get_by_role("tab", name="Parameters").click()
     thumb, box = _slider(page, name)
-    browser_ms: list[float] = []
-    last_change_ms: list[float] = []
-    server_ms: list[float] = []
-    if how == "drag":
-        current = getattr(getattr(handle.app.params, section), name)
-        first_right = current < (spec.lo + spec.hi) / 2
-        for i in range(changes):
-            up_ms, moved_ms, s_ms = _drag(page, handle, thumb, spec, first_right == (i % 2 == 0))
-            browser_ms.append(up_ms)
-            last_change_ms.append(moved_ms)
-            server_ms.append(s_ms)
-            page.wait_for_timeout(300)
-        return browser_ms, last_change_ms, server_ms
+    samples: list[Sample] = []
+    first_up = getattr(getattr(handle.app.params, section), name) < (spec.lo + spec.hi) / 2
     for i in range(changes):
-        current = getattr(getattr(handle.app.params, section), name)
-        key, sign = ("ArrowRight", 1) if i % 2 == 0 else ("ArrowLeft", -1)
-        value = coerce(spec, current + sign * spec.step)
-        expect = _expect(dotted, value)
-        if how == "keys":
-            thumb.focus()
-        page.evaluate(
-            "e => { window.__lat = {...window.__lat, expect: e, t0: null, t1: null}; }", expect
-        )
-        if how == "keys":
-            thumb.press(key)
+        up = first_up == (i % 2 == 0)
+        if how == "drag":
+            samples.append(_drag(page, handle, thumb, spec, up))
         else:
-            box.fill(f"{value:g}")
-        page.wait_for_function("() => window.__lat.t1 !== null", timeout=60_000)
-        t0, t1 = page.evaluate("() => [window.__lat.t0, window.__lat.t1]")
-        browser_ms.append(float(t1) - float(t0))
-        handle.app.wait_idle(30)
-        shown = handle.app.shown
-        server_ms.append(float(shown.compute_ms) if shown is not None else float("nan"))
-        page.wait_for_timeout(300)
-    return browser_ms, last_change_ms, server_ms
+            current = getattr(getattr(handle.app.params, section), name)
+            value = coerce(spec, current + (spec.step if up else -spec.step))
+            if how == "keys":
+                thumb.focus()
+            page.evaluate(_RESET)
+            if how == "keys":
+                thumb.press("ArrowRight" if up else "ArrowLeft")
+            else:
+                box.fill(f"{value:g}")
+            samples.append(_collect(page, handle, _expect(dotted, value), "edit"))
+        page.wait_for_timeout(REST_MS)
+    return samples
+
+
+def _median(values: list[float]) -> str:
+    return f"{statistics.median(values):.0f}" if values else "–"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -242,8 +254,7 @@ def main(argv: list[str] | None = None) -> int:
             page.evaluate(_INSTRUMENT)
             for how in ("typed", "keys", "drag"):
                 for dotted in TARGETS_MS:
-                    b_ms, m_ms, s_ms = measure(page, handle, dotted, args.changes, how)
-                    rows.append((dotted, how, b_ms, m_ms, s_ms))
+                    rows.append((dotted, how, measure(page, handle, dotted, args.changes, how)))
             browser.close()
     finally:
         handle.stop()
@@ -251,18 +262,20 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\nApp latency on {scan}: {args.width}x{args.height} viewport, headless chromium")
     print(f"(software WebGL), {fps:.0f} fps idle rendering; medians of {args.changes} changes\n")
     print(
-        "| control change | input | stages re-run | on screen ms | p90 ms | "
+        "| control change | input | stages re-run | on screen ms | p90 ms | in DOM ms | "
         "from last value ms | server ms | target |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     inputs = {"typed": "number box", "keys": "slider keys", "drag": "mouse drag (release)"}
-    for dotted, how, b_ms, m_ms, s_ms in rows:
+    for dotted, how, samples in rows:
         stages = "rules" if dotted.startswith("rules.") else "segment → rules"
-        p90 = sorted(b_ms)[max(0, round(0.9 * len(b_ms)) - 1)]
-        moved = f"{statistics.median(m_ms):.0f}" if m_ms else "–"
+        screen = sorted(x.screen_ms for x in samples)
+        p90 = screen[max(0, round(0.9 * len(screen)) - 1)]
+        moved = [x.from_value_ms for x in samples if x.from_value_ms is not None]
         print(
-            f"| {dotted} | {inputs[how]} | {stages} | {statistics.median(b_ms):.0f} | {p90:.0f} | "
-            f"{moved} | {statistics.median(s_ms):.0f} | < {TARGETS_MS[dotted]:.0f} |"
+            f"| {dotted} | {inputs[how]} | {stages} | {_median(screen)} | {p90:.0f} | "
+            f"{_median([x.dom_ms for x in samples])} | {_median(moved)} | "
+            f"{_median([x.server_ms for x in samples])} | < {TARGETS_MS[dotted]:.0f} |"
         )
     return 0
 
