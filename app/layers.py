@@ -76,8 +76,16 @@ SURFACE_LIFT_M = 0.012
 """Role surfaces float this far in front of their plane (towards the sensor), so that their tint
 covers the plane's own points instead of fighting them for depth."""
 
-DISPLAY_STRIDE = 2
-"""Full-resolution clouds (raw, aligned) are shown every this many pixels in each direction."""
+DISPLAY_STRIDE = 3
+"""Full-resolution clouds (raw, aligned) are shown every this many pixels in each direction.
+
+A browser without a GPU (software WebGL, as in CI and on remote desktops) spends most of each
+frame on the points and triangles; while it draws, the page neither paints nor takes input,
+so this and :data:`SURFACE_STEP` are set for it (see ``benchmarks/app_latency.py``)."""
+
+SURFACE_STEP = 2
+"""Plane surfaces are meshed over every this many cells of the normals grid (a plane too small
+for that is given its box instead)."""
 
 MAX_DISPLAY_POINTS = 200_000
 """Unorganized clouds are thinned to at most this many points for display."""
@@ -508,7 +516,14 @@ class SceneLayers:
         if geometry_changed:
             nr = result.normals
             if nr.organized and result.planes.labels.ndim == 2:
-                surfaces = plane_surfaces(nr.points, result.planes.labels, len(planes))
+                k = SURFACE_STEP
+                meshed = plane_surfaces(
+                    nr.points[::k, ::k], result.planes.labels[::k, ::k], len(planes)
+                )
+                surfaces = [
+                    mesh if len(mesh[1]) else box_surface(ext[p.id])
+                    for p, mesh in zip(planes, meshed, strict=True)
+                ]
             else:
                 surfaces = [box_surface(ext[p.id]) for p in planes]
         else:  # reuse what is on screen: only colours and label texts change
@@ -570,7 +585,7 @@ class SceneLayers:
             f"/layers/{name}/points",
             points=pts,
             colors=cols,
-            point_size=0.012 if name in ("raw", "aligned") else 0.016,
+            point_size=0.016,
             point_shape="square",
             precision="float16",
             point_shading="flat",

@@ -13,7 +13,7 @@ a slider moved in one shows up in all. GUI callbacks only record what was asked 
 the worker (:mod:`app.worker`); the worker computes outside ``server.atomic()`` and applies the
 newest result in two short atomic blocks: the panels (verdict, tables), then the scene, so
 that the browser can show the verdict before it has drawn the 3D frame (see
-:meth:`DebuggerApp._draw`).
+:meth:`DebuggerApp._show_panels`).
 
 Who may read what: the server binds 127.0.0.1 unless ``--host`` says otherwise (and then warns
 that anyone who can reach the port can read the served scans). Every path a client can choose
@@ -82,6 +82,9 @@ PIPELINE_CACHE_SIZE = 4
 NOTIFY_SECONDS = 10.0
 PANELS_LEAD_TIMEOUT_S = 0.05
 """Longest wait for the panels' websocket message to leave before the scene's is queued, s."""
+SCENE_GRACE_S = 0.08
+"""A result's scene is drawn only if no newer request arrives this soon after its panels, s
+(longer than the 50 ms by which viser's client spaces a dragged slider's values)."""
 NoticeColor = Literal["red", "orange", "yellow", "green", "blue", "gray"]
 UPLOAD_SUFFIXES = (".pcd", ".ply", ".npz", ".xyz")
 DEFAULT_MAX_UPLOAD_MB = 64.0
@@ -170,6 +173,8 @@ class DebuggerApp:
         self._params = Params()
         self._source = initial
         self._shown: Outcome | None = None
+        # the outcome (and plane choice) whose panels are shown but whose scene is not drawn yet
+        self._scene_behind: tuple[Outcome, str] | None = None
         self._selected_plane: int | None = None
         self._pipelines: OrderedDict[str, Pipeline] = OrderedDict()
         self._tmp = tempfile.TemporaryDirectory(prefix="rbcdd-app-")
@@ -637,9 +642,9 @@ class DebuggerApp:
         timings = panels.timings_markdown(result)
         scan_info = panels.scan_markdown(result, label)
         choices = panels.plane_choices(result)
-        # Held from the check to the end of the drawing: a request submitted meanwhile (which
-        # needs this lock) cannot slip in between, so a superseded result is never shown.
-        # Callbacks wait at most the two atomic blocks of _draw; atomic() itself takes no lock.
+        # Held from the check to the end of each drawing step: a request submitted meanwhile
+        # (which needs this lock) cannot slip in between, so a superseded result is never
+        # shown. Callbacks wait at most one atomic block; atomic() itself takes no lock.
         with self._lock:
             if not self.worker.is_current(generation):
                 return False
@@ -655,11 +660,19 @@ class DebuggerApp:
             choice = keep or next(
                 (c for c in choices if panels.plane_from_choice(c) == door), choices[0]
             )
-            self._draw(outcome, headline, verdict, timings, scan_info, choices, choice)
+            self._show_panels(outcome, headline, verdict, timings, scan_info, choices)
             self.worker.note_applied(generation)
+            self._scene_behind = (outcome, choice)
+        self._wait_sent(PANELS_LEAD_TIMEOUT_S)
+        if self.worker.wait_superseded(generation, SCENE_GRACE_S):
+            return True  # the newer request's result draws the scene (or _failed does)
+        with self._lock:
+            if self.worker.is_current(generation) and self._scene_behind is not None:
+                self._scene_behind = None
+                self._draw_scene(outcome, choice)
         return True
 
-    def _draw(
+    def _show_panels(
         self,
         outcome: Outcome,
         headline: str,
@@ -667,16 +680,17 @@ class DebuggerApp:
         timings: str,
         scan_info: str,
         choices: tuple[str, ...],
-        choice: str,
     ) -> None:
-        """Show an outcome: the panels in one atomic block, then the scene in another.
+        """Show an outcome's verdict, tables and lists, in one atomic block of their own.
 
-        viser's client applies a websocket message that touches only the GUI as soon as it
-        arrives, but holds one that touches the scene for its next 3D frame and puts the new
-        text on screen only with that frame (``src/messageQueue.ts``: ``enqueueMessages``;
-        ``src/MessageHandler.tsx``: ``FrameSynchronizedMessageHandler``). Under software WebGL
-        such a frame takes 250-450 ms, so the verdict goes first, in its own message, and the
-        boxes follow a frame later.
+        The scene follows in another (:meth:`_draw_scene`) for two reasons. viser's client
+        applies a websocket message that touches only the GUI as soon as it arrives, but holds
+        one that touches the scene for its next 3D frame and puts the new text on screen only
+        with that frame (``src/messageQueue.ts``: ``enqueueMessages``; ``src/MessageHandler.tsx``:
+        ``FrameSynchronizedMessageHandler``); under software WebGL such a frame takes 100-450 ms.
+        And while the browser draws one, it neither paints nor takes pointer input, so during a
+        drag the scene of a result that a newer request supersedes within ``SCENE_GRACE_S`` is
+        not drawn at all.
         """
         result, label = outcome.result, outcome.request.source.label
         with self.server.atomic():
@@ -691,7 +705,9 @@ class DebuggerApp:
                 panels.set_value(self.scan_pick, label)
             if tuple(self.plane_pick.options) != choices:
                 self.plane_pick.options = choices
-        self._wait_sent(PANELS_LEAD_TIMEOUT_S)
+
+    def _draw_scene(self, outcome: Outcome, choice: str) -> None:
+        """Draw an outcome's layers and select its plane, in one atomic block."""
         with self.server.atomic():
             self.layers.commit(outcome.plan)
             if self.plane_pick.value != choice:
@@ -735,6 +751,15 @@ class DebuggerApp:
 
     def _failed(self, exc: BaseException, request: Request, generation: int) -> None:
         shown = self._shown
+        with self._lock:
+            behind, self._scene_behind = self._scene_behind, None
+            if behind is not None and behind[0] is shown:
+                # the panels show a result whose scene a newer request skipped; that request
+                # failed, so no result of it will draw one
+                try:
+                    self._draw_scene(*behind)
+                except Exception:  # reported below with the failure that brought us here
+                    traceback.print_exc(file=sys.stderr)
         source = exc.source if isinstance(exc, _LoadError) else request.source
         # A scan that cannot be shown (unreadable, or a stage fails on it) is not kept as the
         # current scan: the screen shows the last good one, and the next change applies to it.

@@ -136,6 +136,16 @@ class Worker(Generic[Req, Res]):
         """Whether ``generation`` is still the newest request."""
         return generation == self._latest and not self._stopping
 
+    def wait_superseded(self, generation: int, timeout: float) -> bool:
+        """Block up to ``timeout`` seconds for a request newer than ``generation``.
+
+        Returns True as soon as one arrives (or the worker stops), False on timeout.
+        """
+        with self._cond:
+            return self._cond.wait_for(
+                lambda: self._latest != generation or self._stopping, timeout
+            )
+
     def wait_idle(self, timeout: float | None = None) -> bool:
         """Block until nothing is pending or running; False on timeout."""
         with self._cond:

@@ -196,6 +196,24 @@ def test_worker_stop_joins_and_refuses_new_requests() -> None:
         worker.submit(1)
 
 
+def test_worker_wait_superseded_returns_when_a_newer_request_arrives() -> None:
+    worker: Worker[int, int] = Worker(lambda r, c: r, lambda r, g: None, lambda *a: None)
+    try:
+        gen = worker.submit(1)
+        assert worker.wait_idle(5)
+        t0 = time.monotonic()
+        assert not worker.wait_superseded(gen, 0.05), "nothing newer was requested"
+        assert time.monotonic() - t0 >= 0.05
+        threading.Timer(0.05, worker.submit, args=(2,)).start()
+        t0 = time.monotonic()
+        assert worker.wait_superseded(gen, 10.0)
+        assert time.monotonic() - t0 < 5.0, "the wait did not end with the newer request"
+        assert worker.wait_idle(5)
+    finally:
+        worker.stop()
+    assert worker.wait_superseded(gen, 10.0), "a stopped worker does not keep anyone waiting"
+
+
 def test_worker_with_the_real_pipeline_shows_the_last_params(office_pipeline: Pipeline) -> None:
     shown: list[PipelineResult] = []
     ref: list[Worker[Params, PipelineResult]] = []
@@ -621,6 +639,41 @@ def test_stage_error_keeps_the_last_good_result(
     assert "segment" in app.status.content and "last good result" in app.status.content
     app._reset_params()
     _drain(running_app)
+
+
+def test_a_scene_superseded_within_the_grace_waits_and_is_drawn_if_the_newer_run_fails(
+    running_app: AppHandle, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    app = running_app.app
+    _drain(running_app)
+    committed: list[Any] = []
+    commit = app.layers.commit
+    monkeypatch.setattr(app.layers, "commit", lambda plan: (committed.append(plan), commit(plan)))
+    # a newer request within the grace period: the panels show the result, the scene waits
+    monkeypatch.setattr(app.worker, "wait_superseded", lambda generation, timeout: True)
+    app._param_changed("rules.width_tol_m", 0.3)
+    _drain(running_app)
+    shown = app.shown
+    assert shown is not None and shown.request.params.rules.width_tol_m == 0.3
+    assert "rules.width_tol_m = 0.3" in app.headline.content
+    assert committed == [], "the scene of a superseded result was drawn"
+    assert app._scene_behind is not None and app._scene_behind[0] is shown
+    monkeypatch.undo()
+    monkeypatch.setattr(app.layers, "commit", lambda plan: (committed.append(plan), commit(plan)))
+
+    # ... and that newer run fails: nothing else will draw the scene, so the failure does
+    def failing_run(self: Pipeline, params: Any = None, cancelled: Any = None) -> Any:
+        raise StageError("segment", "simulated failure")
+
+    monkeypatch.setattr(Pipeline, "run", failing_run)
+    app._param_changed("segment.smoothness_deg", 6.0)
+    _drain(running_app)
+    assert app.notices[-1].title == "Stage 'segment' failed"
+    assert committed == [shown.plan] and app._scene_behind is None
+    monkeypatch.undo()
+    app._reset_params()
+    _drain(running_app)
+    assert app._scene_behind is None, "an undisturbed result draws its scene"
 
 
 def test_a_corrupt_scan_keeps_the_previous_one(running_app: AppHandle, tmp_path: Path) -> None:
