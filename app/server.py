@@ -660,7 +660,7 @@ class DebuggerApp:
             choice = keep or next(
                 (c for c in choices if panels.plane_from_choice(c) == door), choices[0]
             )
-            self._show_panels(outcome, headline, verdict, timings, scan_info, choices)
+            self._show_panels(outcome, headline, verdict, timings, scan_info)
             self.worker.note_applied(generation)
             self._scene_behind = (outcome, choice)
         self._wait_sent(PANELS_LEAD_TIMEOUT_S)
@@ -679,7 +679,6 @@ class DebuggerApp:
         verdict: str,
         timings: str,
         scan_info: str,
-        choices: tuple[str, ...],
     ) -> None:
         """Show an outcome's verdict, tables and lists, in one atomic block of their own.
 
@@ -703,13 +702,19 @@ class DebuggerApp:
                 self.scan_pick.options = tuple(self._sources)
             if self.scan_pick.value != label:
                 panels.set_value(self.scan_pick, label)
-            if tuple(self.plane_pick.options) != choices:
-                self.plane_pick.options = choices
 
     def _draw_scene(self, outcome: Outcome, choice: str) -> None:
-        """Draw an outcome's layers and select its plane, in one atomic block."""
+        """Draw an outcome's layers and select its plane, in one atomic block.
+
+        The plane picker is set here, not with the panels: a new list of planes can change its
+        value, whose callback outlines the plane in the scene, and one scene message in the
+        panels' websocket message would hold all of it for the next 3D frame.
+        """
+        choices = panels.plane_choices(outcome.result)
         with self.server.atomic():
             self.layers.commit(outcome.plan)
+            if tuple(self.plane_pick.options) != choices:
+                self.plane_pick.options = choices
             if self.plane_pick.value != choice:
                 panels.set_value(self.plane_pick, choice)  # its callback shows the details
             else:
