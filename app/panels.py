@@ -19,7 +19,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import viser
-from viser._messages import RunJavascriptMessage
 
 from rbcdd.errors import ParamError
 from rbcdd.params import STAGE_PARAMS, Params, field_specs
@@ -174,13 +173,21 @@ def gui_value(spec: ControlSpec, value: Any) -> Any:
     return value
 
 
-def keep_slider_keys_off_camera(server: viser.ViserServer) -> None:
+def keep_slider_keys_off_camera(server: viser.ViserServer) -> bool:
     """Send :data:`SLIDER_KEYS_JS` to every browser, now and on each later connection.
 
     It goes through viser's own message for running client JavaScript (the one
-    ``gui.add_plotly`` uses to load plotly.js); viser keeps that message for replay.
+    ``gui.add_plotly`` uses to load plotly.js); viser keeps that message for replay. Both are
+    viser internals (of 1.1): if a later viser lacks them, nothing is sent and False returned.
     """
-    server._websock_server.queue_message(RunJavascriptMessage(source=SLIDER_KEYS_JS))
+    try:
+        from viser._messages import RunJavascriptMessage
+
+        queue = server._websock_server.queue_message
+    except (ImportError, AttributeError):
+        return False
+    queue(RunJavascriptMessage(source=SLIDER_KEYS_JS))
+    return True
 
 
 def set_value(handle: Any, value: Any) -> None:

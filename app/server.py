@@ -730,13 +730,18 @@ class DebuggerApp:
         gets both in one message, as before).
         """
         self.server.flush()
-        # viser 1.1's broadcast buffer: each connection's cursor is the id of the last message
-        # it has taken for sending
-        buffer = self.server._websock_server.get_message_buffer()
-        last = buffer.message_counter - 1
         deadline = time.monotonic() + timeout
+        try:
+            # viser 1.1's broadcast buffer: each connection's cursor is the id of the last
+            # message it has taken for sending
+            buffer = self.server._websock_server.get_message_buffer()
+            last = buffer.message_counter - 1
+            cursors = buffer.generator_cursors
+        except AttributeError:  # another viser: give the sender one window (1/60 s) and more
+            time.sleep(min(timeout, 0.03))
+            return
         while time.monotonic() < deadline:
-            if all(cursor >= last for cursor in tuple(buffer.generator_cursors.values())):
+            if all(cursor >= last for cursor in tuple(cursors.values())):
                 return
             time.sleep(0.001)
 

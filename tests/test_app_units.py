@@ -328,6 +328,18 @@ def test_param_controls_in_a_gui(viser_server: Any) -> None:
 # panels' markdown
 
 
+def test_slider_keys_script_is_queued_for_every_browser(viser_server: Any) -> None:
+    from viser._messages import RunJavascriptMessage
+
+    assert panels.keep_slider_keys_off_camera(viser_server)
+    buffer = viser_server._websock_server.get_message_buffer()
+    sources = [
+        m.source for m in buffer.message_from_id.values() if isinstance(m, RunJavascriptMessage)
+    ]
+    assert panels.SLIDER_KEYS_JS in sources, "the script is not kept for later connections"
+    assert "__rbcddSliderKeys" in panels.SLIDER_KEYS_JS, "a replay must not add a second listener"
+
+
 def test_verdict_markdown_has_a_rule_table_per_candidate(office_result: PipelineResult) -> None:
     d = office_result.decision
     md = panels.verdict_markdown(office_result)
