@@ -54,7 +54,7 @@ class Worker(Generic[Req, Res]):
         ``cancelled()`` where it can stop early and then raise
         :class:`rbcdd.pipeline.Cancelled`.
     apply : ``apply(result, generation)``; runs on the worker thread, only for the newest
-        request; it should show the result in one short ``server.atomic()`` block, and call
+        request; it should show the result in short ``server.atomic()`` blocks, and call
         :meth:`note_applied` while it is sure the generation is still the newest.
     on_error : ``on_error(exc, request, generation)`` for a compute (or an apply) that raised
         anything other than :class:`~rbcdd.pipeline.Cancelled`; called only if that request is
@@ -135,6 +135,16 @@ class Worker(Generic[Req, Res]):
     def is_current(self, generation: int) -> bool:
         """Whether ``generation`` is still the newest request."""
         return generation == self._latest and not self._stopping
+
+    def wait_superseded(self, generation: int, timeout: float) -> bool:
+        """Block up to ``timeout`` seconds for a request newer than ``generation``.
+
+        Returns True as soon as one arrives (or the worker stops), False on timeout.
+        """
+        with self._cond:
+            return self._cond.wait_for(
+                lambda: self._latest != generation or self._stopping, timeout
+            )
 
     def wait_idle(self, timeout: float | None = None) -> bool:
         """Block until nothing is pending or running; False on timeout."""
