@@ -17,6 +17,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from rbcdd.normals import grid_normals, knn_normals
 from rbcdd.params import AlignParams
@@ -75,6 +76,35 @@ def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     k = v / s
     kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
     return np.eye(3) + s * kx + (1.0 - c) * (kx @ kx)
+
+
+@njit(cache=True)
+def _fma32(a: np.float32, b: np.float32, c: np.float32) -> np.float32:
+    # a * b is exact in double precision, so one double sum and a rounding to single is a
+    # fused multiply-add in single precision (but for ties of a double rounding, about once
+    # in 2^29): the operation a single-precision BLAS product accumulates with
+    return np.float32(np.float64(a) * np.float64(b) + np.float64(c))
+
+
+@njit(cache=True)
+def _rotate_kernel(flat: np.ndarray, R: np.ndarray) -> np.ndarray:
+    out = np.empty((flat.shape[0], 3), dtype=np.float32)
+    for i in range(flat.shape[0]):
+        x, y, z = flat[i, 0], flat[i, 1], flat[i, 2]
+        for k in range(3):
+            out[i, k] = _fma32(z, R[k, 2], _fma32(y, R[k, 1], np.float32(x * R[k, 0])))
+    return out
+
+
+def rotate_points(points: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """``R @ p`` for every point of an (..., 3) float32 cloud, as float32 of the same shape.
+
+    The single-precision product ``points @ R.T.astype(np.float32)`` computes, value for
+    value, in one pass: handing a 640 x 480 scan to a multithreaded BLAS costs more in thread
+    start-up and contention than the arithmetic. NaN points stay NaN.
+    """
+    flat = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 3)
+    return _rotate_kernel(flat, np.ascontiguousarray(R, dtype=np.float32)).reshape(points.shape)
 
 
 def coarse_normals(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -301,9 +331,7 @@ def align(
                 notes.append("heading not refined: no wall within max_refine_deg")
     psi = (psi + 180.0) % 360.0 - 180.0
     R = rot_z(psi) @ R_level
-    aligned = (
-        (points.reshape(-1, 3) @ R.T.astype(np.float32)).reshape(points.shape).astype(np.float32)
-    )
+    aligned = rotate_points(points, R)
     return AlignResult(
         aligned, R, float(psi), source, given, float(refinement), float(tilt), tuple(notes)
     )

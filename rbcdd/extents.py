@@ -20,11 +20,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from scipy.spatial import ConvexHull, QhullError
 
 from rbcdd.normals import NormalsResult
 from rbcdd.params import ExtentParams
-from rbcdd.planes import Plane, PlanesResult
+from rbcdd.planes import Plane, PlanesResult, group_by_label
 
 SIDES = ("left", "right", "top", "bottom")
 _OCCLUSION_JUMP_PX = 4.0  # range jump, in pixel spacings, that an occluding edge makes
@@ -105,10 +106,64 @@ def plane_frame(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return u, v / np.linalg.norm(v)
 
 
+def hull_candidates(xy: np.ndarray) -> np.ndarray:
+    """(M,) bool: the 2D points that may be vertices of the convex hull of ``xy`` (M, 2).
+
+    Akl and Toussaint's filter: the points extreme along x, y, x + y and x - y span a convex
+    polygon, and no point strictly inside it is a hull vertex. On a plane's many inliers it
+    leaves a few percent of them, so qhull does a fraction of the work for the same hull.
+    """
+    if len(xy) < 16:
+        return np.ones(len(xy), dtype=bool)
+    return _hull_candidates_kernel(np.ascontiguousarray(xy, dtype=np.float64))
+
+
+@njit(cache=True)
+def _hull_candidates_kernel(xy: np.ndarray) -> np.ndarray:
+    m = xy.shape[0]
+    # extremes in counter-clockwise order of their outward directions, from -x round to -x+y:
+    # min x, min x+y, min y, max x-y, max x, max x+y, max y, min x-y (first index on ties)
+    ext = np.zeros(8, dtype=np.int64)
+    best = np.empty(8)
+    for k in range(8):
+        best[k] = np.inf
+    for i in range(m):
+        x, y = xy[i, 0], xy[i, 1]
+        keys = (x, x + y, y, y - x, -x, -x - y, -y, x - y)
+        for k in range(8):
+            if keys[k] < best[k]:
+                best[k] = keys[k]
+                ext[k] = i
+    poly = np.empty((8, 2))
+    n = 0
+    for k in range(8):
+        px, py = xy[ext[k], 0], xy[ext[k], 1]
+        if n == 0 or px != poly[n - 1, 0] or py != poly[n - 1, 1]:
+            poly[n, 0], poly[n, 1] = px, py
+            n += 1
+    if n > 1 and poly[n - 1, 0] == poly[0, 0] and poly[n - 1, 1] == poly[0, 1]:
+        n -= 1
+    keep = np.ones(m, dtype=np.bool_)
+    if n < 3:
+        return keep
+    for i in range(m):
+        x, y = xy[i, 0], xy[i, 1]
+        inside = True
+        for k in range(n):
+            k2 = (k + 1) % n
+            ex, ey = poly[k2, 0] - poly[k, 0], poly[k2, 1] - poly[k, 1]
+            if not ex * (y - poly[k, 1]) - ey * (x - poly[k, 0]) > 0:
+                inside = False
+                break
+        keep[i] = not inside
+    return keep
+
+
 def min_area_rect(xy: np.ndarray) -> tuple[float, np.ndarray]:
     """Angle (rad) of the minimum-area enclosing rectangle of 2D points, and its hull (k, 2)."""
     try:
-        hull = xy[ConvexHull(xy).vertices]
+        cand = xy[hull_candidates(xy)]
+        hull = cand[ConvexHull(cand).vertices]
     except (QhullError, ValueError):
         return 0.0, xy
     edges = np.diff(np.vstack([hull, hull[:1]]), axis=0)
@@ -126,8 +181,8 @@ def min_area_rect(xy: np.ndarray) -> tuple[float, np.ndarray]:
 
 
 def _box_from_axes(pts: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    coords = pts @ axes
-    lo, hi = coords.min(axis=0), coords.max(axis=0)
+    coords = axes.T @ pts.T  # (3, M): reducing (M, 3) along its first axis is far slower
+    lo, hi = coords.min(axis=1), coords.max(axis=1)
     return axes @ ((lo + hi) / 2), hi - lo
 
 
@@ -170,7 +225,10 @@ def _edge_flags(normals: NormalsResult, planes: PlanesResult) -> tuple[np.ndarra
     """
     labels = planes.labels
     h, w = labels.shape
-    rows, cols = np.nonzero(labels >= 0)
+    all_rows, all_cols = np.nonzero(labels >= 0)
+    # every flag below needs a neighbour off the pixel's plane: classify the boundary only
+    on_edge = _boundary(labels)[all_rows, all_cols]
+    rows, cols = all_rows[on_edge], all_cols[on_edge]
     lab = labels[rows, cols]
     normal = np.stack([p.normal for p in planes.planes])[lab]
     offset = np.array([p.offset for p in planes.planes])[lab]
@@ -209,7 +267,27 @@ def _edge_flags(normals: NormalsResult, planes: PlanesResult) -> tuple[np.ndarra
             d = np.einsum("ij,ij->i", q, normal[check]) + offset[check]
             hit = check[front]
             depth[hit] = np.fmin(depth[hit], d[front])
-    return rows, cols, boundary, border, missing, occluded, depth
+    flags = []
+    for f, fill in ((boundary, False), (border, False), (missing, False), (occluded, False)):
+        full = np.full(len(all_rows), fill)
+        full[on_edge] = f
+        flags.append(full)
+    full_depth = np.full(len(all_rows), np.nan)
+    full_depth[on_edge] = depth
+    return all_rows, all_cols, *flags, full_depth
+
+
+def _boundary(labels: np.ndarray) -> np.ndarray:
+    """(h, w) bool: pixels with an 8-neighbour outside the image or of another label."""
+    h, w = labels.shape
+    padded = np.full((h + 2, w + 2), np.iinfo(labels.dtype).min, dtype=labels.dtype)
+    padded[1:-1, 1:-1] = labels
+    out = np.zeros((h, w), dtype=bool)
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            if dr or dc:
+                out |= padded[1 + dr : h + 1 + dr, 1 + dc : w + 1 + dc] != labels
+    return out
 
 
 def _clipping(
@@ -230,11 +308,22 @@ def _clipping(
     axes = np.stack([b[1] for b in boxes])
     halves = np.stack([b[2] for b in boxes]) / 2
     p = normals.points[rows, cols].astype(np.float64)
-    coords = np.einsum("ni,nij->nj", p - centers[lab], axes[lab])
-    rng = np.linalg.norm(p, axis=1)
+    rng = np.sqrt(np.einsum("ij,ij->i", p, p))
     angle = normals.pixel_angle if np.isfinite(normals.pixel_angle) else 0.004
     counts_all = np.bincount(lab, minlength=k)
     mean_rng = np.bincount(lab, rng, minlength=k) / np.maximum(counts_all, 1)
+    # only boundary pixels count below: keep just those
+    on = np.flatnonzero(boundary)
+    lab, p, border, missing, occluded, occ_depth = (
+        lab[on],
+        p[on],
+        border[on],
+        missing[on],
+        occluded[on],
+        occ_depth[on],
+    )
+    boundary = np.ones(len(on), dtype=bool)
+    coords = np.einsum("ni,nij->nj", p - centers[lab], axes[lab])
     band = np.maximum(3.0 * mean_rng * angle, 0.03)[lab]
     hl = halves[lab]
     side_masks = {
@@ -289,7 +378,7 @@ def _fill(
     if len(pts) == 0 or size[0] <= 0 or size[1] <= 0:
         return 0.0
     if pixel_angle is not None:
-        spacing = float(np.median(np.linalg.norm(pts, axis=1))) * pixel_angle
+        spacing = float(np.median(np.sqrt(np.einsum("ij,ij->i", pts, pts)))) * pixel_angle
     else:
         spacing = float(np.sqrt(size[0] * size[1] / len(pts)))
     cell = max(2.5 * spacing, 1e-3)
@@ -324,9 +413,7 @@ def measure_extents(
     if not planes.planes:
         return ExtentsResult((), params.method, planes.reason or "no planes")
     pts = normals.points.reshape(-1, 3).astype(np.float64)
-    flat = planes.labels.ravel()
-    order = np.argsort(flat, kind="stable")
-    bounds = np.searchsorted(flat[order], np.arange(len(planes.planes) + 1))
+    order, bounds = group_by_label(planes.labels, len(planes.planes))
     boxes = []
     fills = []
     angle = normals.pixel_angle if np.isfinite(normals.pixel_angle) else None

@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 
 from rbcdd.params import NormalParams
@@ -133,16 +134,178 @@ def pixel_angle_of(points: np.ndarray) -> float:
     return float(np.median(ang)) if len(ang) else 1.0 / 525.0
 
 
-def _box_sums(
-    integral: np.ndarray, r0: np.ndarray, r1: np.ndarray, c0: np.ndarray, c1: np.ndarray
-) -> np.ndarray:
-    return integral[r1, c1] - integral[r0, c1] - integral[r1, c0] + integral[r0, c0]
+@njit(cache=True)
+def _grid_moments_kernel(
+    points: np.ndarray, half_window: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Each pixel's window covariance from integral images, and the first steps of
+    :func:`smallest_eigvecs` on it.
+
+    Returns ``(ok (h, w) bool, cov (h, w, 6) a00 a01 a02 a11 a12 a22, det_num (h, w),
+    p (h, w))``: ``ok`` marks valid points with at least 3 valid window points; ``det_num``
+    is the determinant of ``A - q I`` (q the mean eigenvalue) and ``p`` the spread of the
+    eigenvalues that scales it.
+    """
+    h, w = points.shape[0], points.shape[1]
+    # centring on the mean keeps the sums of squares from cancelling; summed in the points'
+    # precision and in pixel order, it is bit for bit ``np.nanmean(points[valid], axis=0)``
+    valid = np.zeros((h, w), dtype=np.bool_)
+    coord_sum = np.zeros(3, dtype=points.dtype)
+    count = 0
+    for i in range(h):
+        for j in range(w):
+            px, py, pz = points[i, j, 0], points[i, j, 1], points[i, j, 2]
+            if np.isfinite(px) and np.isfinite(py) and np.isfinite(pz):
+                valid[i, j] = True
+                coord_sum[0] += px
+                coord_sum[1] += py
+                coord_sum[2] += pz
+                count += 1
+    centre = np.zeros(3, dtype=points.dtype)
+    if count:
+        for k in range(3):
+            centre[k] = np.float64(coord_sum[k]) / count
+    # integral images of 1, x, y, z, xx, xy, xz, yy, yz, zz of the centred valid points;
+    # columns of running sums first, then rows, the order np.cumsum(axis=0 then 1) sums in
+    integral = np.zeros((h + 1, w + 1, 10))
+    col = np.zeros((w, 10))
+    acc = np.empty(10)
+    for i in range(h):
+        for j in range(w):
+            if valid[i, j]:
+                px, py, pz = points[i, j, 0], points[i, j, 1], points[i, j, 2]
+                x = np.float64(px - centre[0])
+                y = np.float64(py - centre[1])
+                z = np.float64(pz - centre[2])
+                col[j, 0] += 1.0
+                col[j, 1] += x
+                col[j, 2] += y
+                col[j, 3] += z
+                col[j, 4] += x * x
+                col[j, 5] += x * y
+                col[j, 6] += x * z
+                col[j, 7] += y * y
+                col[j, 8] += y * z
+                col[j, 9] += z * z
+        acc[:] = 0.0
+        for j in range(w):
+            for k in range(10):
+                acc[k] += col[j, k]
+                integral[i + 1, j + 1, k] = acc[k]
+    ok = np.zeros((h, w), dtype=np.bool_)
+    cov = np.zeros((h, w, 6))
+    det_num = np.zeros((h, w))
+    spread = np.zeros((h, w))
+    s = np.empty(10)
+    for i in range(h):
+        for j in range(w):
+            if not valid[i, j]:
+                continue
+            r = half_window[i, j]
+            r0 = min(max(i - r, 0), h)
+            r1 = min(max(i + r + 1, 0), h)
+            c0 = min(max(j - r, 0), w)
+            c1 = min(max(j + r + 1, 0), w)
+            for k in range(10):
+                s[k] = (
+                    integral[r1, c1, k]
+                    - integral[r0, c1, k]
+                    - integral[r1, c0, k]
+                    + integral[r0, c0, k]
+                )
+            n = s[0]
+            if n < 3:
+                continue
+            ok[i, j] = True
+            mx, my, mz = s[1] / n, s[2] / n, s[3] / n
+            a00 = s[4] / n - mx**2
+            a01 = s[5] / n - mx * my
+            a02 = s[6] / n - mx * mz
+            a11 = s[7] / n - my**2
+            a12 = s[8] / n - my * mz
+            a22 = s[9] / n - mz**2
+            cov[i, j, 0], cov[i, j, 1], cov[i, j, 2] = a00, a01, a02
+            cov[i, j, 3], cov[i, j, 4], cov[i, j, 5] = a11, a12, a22
+            # smallest_eigvecs, step for step, up to its power and arc cosine
+            q = (a00 + a11 + a22) / 3.0
+            p1 = a01 * a01 + a02 * a02 + a12 * a12
+            b00, b11, b22 = a00 - q, a11 - q, a22 - q
+            p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1
+            p = math.sqrt(p2 / 6.0)
+            det_num[i, j] = (
+                b00 * (b11 * b22 - a12 * a12)
+                - a01 * (a01 * b22 - a12 * a02)
+                + a02 * (a01 * a12 - b11 * a02)
+            )
+            spread[i, j] = p
+    return ok, cov, det_num, spread
+
+
+@njit(cache=True)
+def _grid_eigen_kernel(
+    points: np.ndarray, ok: np.ndarray, cov: np.ndarray, spread: np.ndarray, phi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The rest of :func:`smallest_eigvecs` from ``phi`` (arc cosine over 3), then curvature
+    and orientation towards the origin: ``(normals (h, w, 3) float32, curvature (h, w))``."""
+    h, w = ok.shape
+    normals = np.full((h, w, 3), np.nan, dtype=np.float32)
+    curvature = np.full((h, w), np.nan, dtype=np.float32)
+    for i in range(h):
+        for j in range(w):
+            if not ok[i, j]:
+                continue
+            a00, a01, a02 = cov[i, j, 0], cov[i, j, 1], cov[i, j, 2]
+            a11, a12, a22 = cov[i, j, 3], cov[i, j, 4], cov[i, j, 5]
+            q = (a00 + a11 + a22) / 3.0
+            p = spread[i, j]
+            e_max = q + 2.0 * p * math.cos(phi[i, j])
+            e_min = q + 2.0 * p * math.cos(phi[i, j] + 2.0 * math.pi / 3.0)
+            e_mid = 3.0 * q - e_max - e_min
+            r0x, r0y, r0z = a00 - e_min, a01, a02
+            r1x, r1y, r1z = a01, a11 - e_min, a12
+            r2x, r2y, r2z = a02, a12, a22 - e_min
+            # rows 0 x 1, then 0 x 2 and 1 x 2 where strictly longer, as smallest_eigvecs does
+            bx = r0y * r1z - r0z * r1y
+            by = r0z * r1x - r0x * r1z
+            bz = r0x * r1y - r0y * r1x
+            best = bx * bx + by * by + bz * bz
+            cx = r0y * r2z - r0z * r2y
+            cy = r0z * r2x - r0x * r2z
+            cz = r0x * r2y - r0y * r2x
+            nn = cx * cx + cy * cy + cz * cz
+            if nn > best:
+                bx, by, bz, best = cx, cy, cz, nn
+            cx = r1y * r2z - r1z * r2y
+            cy = r1z * r2x - r1x * r2z
+            cz = r1x * r2y - r1y * r2x
+            nn = cx * cx + cy * cy + cz * cz
+            if nn > best:
+                bx, by, bz, best = cx, cy, cz, nn
+            norm = math.sqrt(best)
+            if norm <= 1e-150:
+                nx, ny, nz = 1.0, by, bz
+            else:
+                inv = 1.0 / norm
+                nx, ny, nz = bx * inv, by * inv, bz * inv
+            e0, e1, e2 = max(e_min, 0.0), max(e_mid, 0.0), max(e_max, 0.0)
+            total = e0 + e1 + e2
+            if nx * points[i, j, 0] + ny * points[i, j, 1] + nz * points[i, j, 2] > 0:
+                nx, ny, nz = -nx, -ny, -nz
+            normals[i, j, 0], normals[i, j, 1], normals[i, j, 2] = nx, ny, nz
+            curvature[i, j] = e0 / total if total > 0 else 0.0
+    return normals, curvature
 
 
 def grid_normals(
     points: np.ndarray, half_window: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Normals of an organized cloud from integral-image box covariances.
+
+    Each pixel's window sums are four look-ups in integral images of the centred coordinates
+    and their products; its covariance's smallest eigenvector (closed form, as
+    :func:`smallest_eigvecs`) is the normal. Compiled loops do the gathering and the
+    per-pixel algebra, numpy the power and the arc cosine, so that the result is the
+    vectorised computation's to the last bit.
 
     Parameters
     ----------
@@ -155,54 +318,15 @@ def grid_normals(
     curvature : (h, w) float32 surface variation.
     valid : (h, w) bool, a valid point with at least 3 valid window neighbours.
     """
-    h, w, _ = points.shape
-    valid = np.isfinite(points).all(axis=2)
-    centre = np.nanmean(points[valid], axis=0) if valid.any() else np.zeros(3)
-    p = np.where(valid[..., None], points - centre, 0.0).astype(np.float64)
-    x, y, z = p[..., 0], p[..., 1], p[..., 2]
-    chans = np.empty((h, w, 10))
-    chans[..., 0] = valid
-    chans[..., 1:4] = p
-    np.multiply(x, x, out=chans[..., 4])
-    np.multiply(x, y, out=chans[..., 5])
-    np.multiply(x, z, out=chans[..., 6])
-    np.multiply(y, y, out=chans[..., 7])
-    np.multiply(y, z, out=chans[..., 8])
-    np.multiply(z, z, out=chans[..., 9])
-    integral = np.zeros((h + 1, w + 1, 10))
-    np.cumsum(chans, axis=0, out=chans)
-    np.cumsum(chans, axis=1, out=integral[1:, 1:])
-    rows, cols = np.nonzero(valid)
-    r = half_window[rows, cols]
-    r0 = np.clip(rows - r, 0, h)
-    r1 = np.clip(rows + r + 1, 0, h)
-    c0 = np.clip(cols - r, 0, w)
-    c1 = np.clip(cols + r + 1, 0, w)
-    s = _box_sums(integral, r0, r1, c0, c1)
-    n = s[:, 0]
-    mean = s[:, 1:4] / n[:, None]
-    cov = np.empty((len(n), 3, 3))
-    second = s[:, 4:] / n[:, None]
-    cov[:, 0, 0] = second[:, 0] - mean[:, 0] ** 2
-    cov[:, 0, 1] = cov[:, 1, 0] = second[:, 1] - mean[:, 0] * mean[:, 1]
-    cov[:, 0, 2] = cov[:, 2, 0] = second[:, 2] - mean[:, 0] * mean[:, 2]
-    cov[:, 1, 1] = second[:, 3] - mean[:, 1] ** 2
-    cov[:, 1, 2] = cov[:, 2, 1] = second[:, 4] - mean[:, 1] * mean[:, 2]
-    cov[:, 2, 2] = second[:, 5] - mean[:, 2] ** 2
-    evals, normal = smallest_eigvecs(cov)
-    evals = np.clip(evals, 0.0, None)
-    total = evals.sum(axis=1)
-    curv = np.where(total > 0, evals[:, 0] / np.where(total > 0, total, 1.0), 0.0)
-    pts_abs = points[rows, cols]
-    flip = np.einsum("ij,ij->i", normal, pts_abs) > 0
-    normal[flip] *= -1.0
-    enough = n >= 3
-    normals = np.full((h, w, 3), np.nan, dtype=np.float32)
-    curvature = np.full((h, w), np.nan, dtype=np.float32)
-    normals[rows[enough], cols[enough]] = normal[enough]
-    curvature[rows[enough], cols[enough]] = curv[enough]
-    ok = np.zeros((h, w), dtype=bool)
-    ok[rows[enough], cols[enough]] = True
+    points = np.ascontiguousarray(points)
+    ok, cov, det_num, spread = _grid_moments_kernel(
+        points, np.ascontiguousarray(half_window, dtype=np.int64)
+    )
+    p = spread[ok]
+    safe = np.where(p > 0, p, 1.0)
+    phi = np.zeros(ok.shape)
+    phi[ok] = np.arccos(np.clip(det_num[ok] / (safe**3) / 2.0, -1.0, 1.0)) / 3.0
+    normals, curvature = _grid_eigen_kernel(points, ok, cov, spread, phi)
     return normals, curvature, ok
 
 
@@ -235,6 +359,45 @@ def knn_normals(points: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.
     return normal.astype(np.float32), curv.astype(np.float32), idx
 
 
+@njit(cache=True)
+def median3x3(image: np.ndarray) -> np.ndarray:
+    """3 x 3 median of a (h, w) float image, edges repeated.
+
+    The same as ``ndimage.median_filter(image, size=3, mode="nearest")`` (infinities are
+    ordinary values; NaN is not allowed), by the 19-exchange median network of nine values,
+    several times faster.
+    """
+    h, w = image.shape
+    out = np.empty_like(image)
+    for i in range(h):
+        i0, i2 = max(i - 1, 0), min(i + 1, h - 1)
+        for j in range(w):
+            j0, j2 = max(j - 1, 0), min(j + 1, w - 1)
+            p0, p1, p2 = image[i0, j0], image[i0, j], image[i0, j2]
+            p3, p4, p5 = image[i, j0], image[i, j], image[i, j2]
+            p6, p7, p8 = image[i2, j0], image[i2, j], image[i2, j2]
+            p1, p2 = min(p1, p2), max(p1, p2)
+            p4, p5 = min(p4, p5), max(p4, p5)
+            p7, p8 = min(p7, p8), max(p7, p8)
+            p0, p1 = min(p0, p1), max(p0, p1)
+            p3, p4 = min(p3, p4), max(p3, p4)
+            p6, p7 = min(p6, p7), max(p6, p7)
+            p1, p2 = min(p1, p2), max(p1, p2)
+            p4, p5 = min(p4, p5), max(p4, p5)
+            p7, p8 = min(p7, p8), max(p7, p8)
+            p3 = max(p0, p3)
+            p5 = min(p5, p8)
+            p4, p7 = min(p4, p7), max(p4, p7)
+            p6 = max(p3, p6)
+            p4 = max(p1, p4)
+            p2 = min(p2, p5)
+            p4 = min(p4, p7)
+            p4, p2 = min(p4, p2), max(p4, p2)
+            p4 = max(p6, p4)
+            out[i, j] = min(p4, p2)
+    return out
+
+
 def depth_edges(points: np.ndarray, factor: float) -> np.ndarray:
     """(h, w) bool: pixels beside a range jump larger than ``factor`` x range.
 
@@ -247,7 +410,7 @@ def depth_edges(points: np.ndarray, factor: float) -> np.ndarray:
     if factor <= 0:
         return edge
     filled = np.where(np.isfinite(raw), raw, np.inf)
-    rng = ndimage.median_filter(filled, size=3, mode="nearest")
+    rng = median3x3(filled)
     rng = np.where(np.isfinite(raw) & np.isfinite(rng), rng, np.nan)
     for k in (1,):
         with np.errstate(invalid="ignore"):

@@ -16,9 +16,11 @@ Two additions, both switchable:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 
 from rbcdd.normals import NormalsResult
@@ -77,11 +79,90 @@ class PlanesResult:
     reason: str = ""
 
 
-def fit_plane_lsq(pts: np.ndarray) -> tuple[np.ndarray, float, np.ndarray, float]:
-    """Least-squares plane of (M, 3) points: ``(normal, offset, centroid, rms)``."""
-    c = pts.mean(axis=0)
-    d = pts - c
-    evals, evecs = np.linalg.eigh(d.T @ d / len(pts))
+@njit(cache=True)
+def _mean_and_scatter(pts: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean (3,) of the (M, 3) points where ``mask`` (M,) holds, and the scatter matrix (3, 3)
+    of their deviations from it; sums in point order, as ``pts[mask].mean(axis=0)`` adds."""
+    m = 0
+    c = np.zeros(3)
+    for i in range(pts.shape[0]):
+        if mask[i]:
+            m += 1
+            for k in range(3):
+                c[k] += pts[i, k]
+    c /= m
+    scatter = np.zeros((3, 3))
+    for i in range(pts.shape[0]):
+        if not mask[i]:
+            continue
+        dx, dy, dz = pts[i, 0] - c[0], pts[i, 1] - c[1], pts[i, 2] - c[2]
+        scatter[0, 0] += dx * dx
+        scatter[0, 1] += dx * dy
+        scatter[0, 2] += dx * dz
+        scatter[1, 1] += dy * dy
+        scatter[1, 2] += dy * dz
+        scatter[2, 2] += dz * dz
+    scatter[1, 0], scatter[2, 0], scatter[2, 1] = scatter[0, 1], scatter[0, 2], scatter[1, 2]
+    return c, scatter
+
+
+@njit(cache=True)
+def _count_inliers(
+    sample: np.ndarray, normals: np.ndarray, offsets: np.ndarray, threshold: float
+) -> np.ndarray:
+    """(H,) number of ``sample`` points (S, 3) within ``threshold`` of each of H planes."""
+    counts = np.zeros(normals.shape[0], dtype=np.int64)
+    for h in range(normals.shape[0]):
+        nx, ny, nz, off = normals[h, 0], normals[h, 1], normals[h, 2], offsets[h]
+        c = 0
+        for i in range(sample.shape[0]):
+            if abs(sample[i, 0] * nx + sample[i, 1] * ny + sample[i, 2] * nz + off) < threshold:
+                c += 1
+        counts[h] = c
+    return counts
+
+
+def group_by_label(labels: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of each label's points: ``order[bounds[k]:bounds[k + 1]]`` are those of label k.
+
+    The same ``order`` and ``bounds`` as a stable ``np.argsort`` of ``labels`` (flat ints, -1
+    for none) searched for 0..n, in one counting pass instead of a sort.
+
+    Returns
+    -------
+    order : (m,) int64 indices into ``labels``, by label, ascending within one.
+    bounds : (n + 1,) int64.
+    """
+    return _group_kernel(np.ascontiguousarray(labels).ravel(), n)
+
+
+@njit(cache=True)
+def _group_kernel(labels: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    bounds = np.zeros(n + 1, dtype=np.int64)
+    for v in labels:
+        if 0 <= v < n:
+            bounds[v + 1] += 1
+    for k in range(n):
+        bounds[k + 1] += bounds[k]
+    order = np.empty(bounds[n], dtype=np.int64)
+    fill = bounds[:-1].copy()
+    for i in range(labels.shape[0]):
+        v = labels[i]
+        if 0 <= v < n:
+            order[fill[v]] = i
+            fill[v] += 1
+    return order, bounds
+
+
+def fit_plane_lsq(
+    pts: np.ndarray, mask: np.ndarray | None = None
+) -> tuple[np.ndarray, float, np.ndarray, float]:
+    """Least-squares plane of (M, 3) points, or of those where ``mask`` (M,) holds:
+    ``(normal, offset, centroid, rms)``."""
+    if mask is None:
+        mask = np.ones(len(pts), dtype=bool)
+    c, scatter = _mean_and_scatter(np.ascontiguousarray(pts, dtype=np.float64), mask)
+    evals, evecs = np.linalg.eigh(scatter / np.count_nonzero(mask))
     n = evecs[:, 0]
     if n @ c > 0:
         n = -n
@@ -123,7 +204,7 @@ def ransac_plane(
             continue
         normals = normals[good] / norms[good, None]
         offsets = -np.einsum("ij,ij->i", normals, p0[good])
-        score = (np.abs(sample @ normals.T + offsets) < threshold).sum(axis=0)
+        score = _count_inliers(sample, normals, offsets, threshold)
         i = int(np.argmax(score))
         if score[i] > best_score:
             best_n, best_off, best_score = normals[i], float(offsets[i]), int(score[i])
@@ -145,27 +226,64 @@ def _ransac_oriented(
     m = len(pts)
     sample = pts if m <= _EVAL_POINTS else pts[rng.choice(m, _EVAL_POINTS, replace=False)]
     pick = rng.integers(0, m, size=min(iterations, 64))
-    normals = nrm[pick].astype(np.float64)
-    norms = np.linalg.norm(normals, axis=1)
-    good = norms > 1e-9
-    if not good.any():
+    normal, offset, found = _best_oriented(
+        np.ascontiguousarray(sample, dtype=np.float64),
+        np.ascontiguousarray(pts[pick], dtype=np.float64),
+        np.ascontiguousarray(nrm[pick], dtype=np.float64),
+        threshold,
+    )
+    if not found:
         return ransac_plane(pts, threshold, iterations, rng)
-    normals = normals[good] / norms[good, None]
-    offsets = -np.einsum("ij,ij->i", normals, pts[pick[good]])
-    score = (np.abs(sample @ normals.T + offsets) < threshold).sum(axis=0)
-    best = int(np.argmax(score))
-    return normals[best], float(offsets[best])
+    return normal, offset
 
 
-def _neighbour_pairs(idx: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
-    """(P, 2) local indices of right and down grid neighbours within the sorted flat ``idx``."""
+@njit(cache=True)
+def _best_oriented(
+    sample: np.ndarray, origins: np.ndarray, normals: np.ndarray, threshold: float
+) -> tuple[np.ndarray, float, bool]:
+    """The plane through one of the ``origins`` (H, 3) along its normal (H, 3) that has the
+    most ``sample`` points within ``threshold``, the first of equals; normals shorter than
+    1e-9 are skipped. Returns ``(unit normal, offset, whether any was usable)``."""
+    best_n = np.zeros(3)
+    best_off = 0.0
+    best = -1
+    for h in range(normals.shape[0]):
+        nx, ny, nz = normals[h, 0], normals[h, 1], normals[h, 2]
+        norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if not norm > 1e-9:
+            continue
+        nx, ny, nz = nx / norm, ny / norm, nz / norm
+        off = -(nx * origins[h, 0] + ny * origins[h, 1] + nz * origins[h, 2])
+        count = 0
+        for i in range(sample.shape[0]):
+            if abs(sample[i, 0] * nx + sample[i, 1] * ny + sample[i, 2] * nz + off) < threshold:
+                count += 1
+        if count > best:
+            best = count
+            best_n[0], best_n[1], best_n[2] = nx, ny, nz
+            best_off = off
+    return best_n, best_off, best >= 0
+
+
+def _neighbour_pairs(
+    idx: np.ndarray, shape: tuple[int, ...], local: np.ndarray | None = None
+) -> np.ndarray:
+    """(P, 2) local indices of right and down grid neighbours within the sorted flat ``idx``.
+
+    ``local``, (h * w + w,) int64 all -1, is scratch space that a caller making many calls
+    can lend (it is left all -1 again).
+    """
     h, w = shape[0], shape[1]
+    # local index of every grid point (-1 outside idx), one slot past the end for the last row
+    if local is None:
+        local = np.full(h * w + w, -1, dtype=np.int64)
+    local[idx] = np.arange(len(idx))
     pairs = []
     for step, ok in ((1, idx % w < w - 1), (w, idx < (h - 1) * w)):
-        target = idx + step
-        j = np.minimum(np.searchsorted(idx, target), len(idx) - 1)
-        keep = ok & (idx[j] == target)
+        j = local[idx + step]
+        keep = ok & (j >= 0)
         pairs.append(np.stack([np.flatnonzero(keep), j[keep]], axis=1))
+    local[idx] = -1
     return np.concatenate(pairs)
 
 
@@ -179,7 +297,8 @@ def _noise_sigma(res: np.ndarray, pairs: np.ndarray) -> float | None:
     if len(pairs) < 20:
         return None
     d = np.abs(res[pairs[:, 0]] - res[pairs[:, 1]])
-    d = np.sort(d)[: max(1, int(0.95 * len(d)))]
+    keep = max(1, int(0.95 * len(d)))
+    d = np.partition(d, keep - 1)[:keep]  # the smallest ``keep``, in no particular order
     return float(np.sqrt(np.mean(d * d) / 2.0))
 
 
@@ -198,7 +317,7 @@ def _extract(
     n, off = ransac_plane(pts, threshold, params.iterations, rng, nrm)
     inl = np.abs(pts @ n + off) < threshold
     if params.adaptive and pairs is not None and inl.sum() >= 3:
-        n, off, _, _ = fit_plane_lsq(pts[inl])
+        n, off, _, _ = fit_plane_lsq(pts, inl)
         sigma = _noise_sigma(pts @ n + off, pairs)
         if sigma is not None:
             threshold = min(max(params.distance_m, 3.0 * sigma), _MAX_ADAPTIVE_M)
@@ -207,7 +326,7 @@ def _extract(
         inl = np.abs(pts @ n + off) < threshold
     if inl.sum() < params.min_points:
         return None
-    n, off, _, _ = fit_plane_lsq(pts[inl])
+    n, off, _, _ = fit_plane_lsq(pts, inl)
     inl = np.abs(pts @ n + off) < threshold
     return inl, n, off, threshold
 
@@ -228,33 +347,119 @@ def _grow_back(
     """
     if not planes or reach <= 0:
         return labels
-    out = labels.copy()
+    out = np.ascontiguousarray(labels, dtype=np.int32).copy()
     h, w = labels.shape
-    sizes = np.array([p.n_points for p in planes])
     objects = ndimage.find_objects(labels + 1, max_label=len(planes))
-    for p in planes:  # planes are ordered by decreasing size
+    boxes = np.zeros((len(planes), 4), dtype=np.int64)  # r0, r1, c0, c1; empty when unseen
+    for i, p in enumerate(planes):
         sl = objects[p.id]
-        if sl is None:
-            continue
-        r0, r1 = max(sl[0].start - reach, 0), min(sl[0].stop + reach, h)
-        c0, c1 = max(sl[1].start - reach, 0), min(sl[1].stop + reach, w)
-        block = out[r0:r1, c0:c1]
-        own = block == p.id
-        if not own.any():
-            continue
-        pts = points[r0:r1, c0:c1]
-        with np.errstate(invalid="ignore"):
-            on_plane = np.abs(pts @ p.normal + p.offset) < p.threshold
-        smaller = np.where(block >= 0, sizes[np.maximum(block, 0)] < p.n_points, True)
-        claim = valid[r0:r1, c0:c1] & on_plane & smaller & ~own
-        if not claim.any():
-            continue
-        near = ndimage.distance_transform_cdt(~own, metric="chessboard") <= reach
-        comp, _ = ndimage.label((claim & near) | own, structure=np.ones((3, 3)))
-        touching = np.unique(comp[own])
-        take = np.isin(comp, touching[touching > 0]) & ~own
-        block[take] = p.id
+        if sl is not None:
+            boxes[i] = (
+                max(sl[0].start - reach, 0),
+                min(sl[0].stop + reach, h),
+                max(sl[1].start - reach, 0),
+                min(sl[1].stop + reach, w),
+            )
+    _grow_back_kernel(
+        np.ascontiguousarray(points, dtype=np.float64),
+        np.ascontiguousarray(valid),
+        out,
+        boxes,
+        np.array([p.id for p in planes], dtype=np.int64),
+        np.array([p.normal for p in planes], dtype=np.float64).reshape(-1, 3),
+        np.array([p.offset for p in planes], dtype=np.float64),
+        np.array([p.threshold for p in planes], dtype=np.float64),
+        np.array([p.n_points for p in planes], dtype=np.int64),
+        reach,
+    )
     return out
+
+
+@njit(cache=True)
+def _grow_back_kernel(
+    points: np.ndarray,
+    valid: np.ndarray,
+    out: np.ndarray,
+    boxes: np.ndarray,
+    ids: np.ndarray,
+    normals: np.ndarray,
+    offsets: np.ndarray,
+    thresholds: np.ndarray,
+    sizes: np.ndarray,
+    reach: int,
+) -> None:
+    """:func:`_grow_back` on ``out`` in place, plane after plane in the order given.
+
+    Within each plane's box: the claimable points (:func:`_grow_back`'s rule) within
+    ``reach`` (chessboard) of its own points, reached from them by 8-connected steps.
+    """
+    size_of = np.zeros(out.max() + 2, dtype=np.int64)  # plane id -> inliers, for "smaller"
+    for i in range(ids.shape[0]):
+        size_of[ids[i]] = sizes[i]
+    for i in range(ids.shape[0]):
+        r0, r1, c0, c1 = boxes[i, 0], boxes[i, 1], boxes[i, 2], boxes[i, 3]
+        bh, bw = r1 - r0, c1 - c0
+        if bh <= 0 or bw <= 0:
+            continue
+        pid = ids[i]
+        nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
+        off, thr, size = offsets[i], thresholds[i], sizes[i]
+        own = np.zeros((bh, bw), dtype=np.bool_)
+        claim = np.zeros((bh, bw), dtype=np.bool_)
+        n_own = n_claim = 0
+        for a in range(bh):
+            for b in range(bw):
+                lab = out[r0 + a, c0 + b]
+                if lab == pid:
+                    own[a, b] = True
+                    n_own += 1
+                elif valid[r0 + a, c0 + b] and (lab < 0 or size_of[lab] < size):
+                    x, y, z = (
+                        points[r0 + a, c0 + b, 0],
+                        points[r0 + a, c0 + b, 1],
+                        points[r0 + a, c0 + b, 2],
+                    )
+                    if abs(x * nx + y * ny + z * nz + off) < thr:
+                        claim[a, b] = True
+                        n_claim += 1
+        if n_own == 0 or n_claim == 0:
+            continue
+        # own points within reach along each row, then along each column (a square dilation)
+        row_near = np.zeros((bh, bw), dtype=np.bool_)
+        run = np.zeros(bw + 1, dtype=np.int64)
+        for a in range(bh):
+            for b in range(bw):
+                run[b + 1] = run[b] + own[a, b]
+            for b in range(bw):
+                row_near[a, b] = run[min(b + reach + 1, bw)] - run[max(b - reach, 0)] > 0
+        near = np.zeros((bh, bw), dtype=np.bool_)
+        col = np.zeros(bh + 1, dtype=np.int64)
+        for b in range(bw):
+            for a in range(bh):
+                col[a + 1] = col[a] + row_near[a, b]
+            for a in range(bh):
+                near[a, b] = col[min(a + reach + 1, bh)] - col[max(a - reach, 0)] > 0
+        # flood from the plane's points through the claimable points near it
+        stack = np.empty(bh * bw, dtype=np.int64)
+        top = 0
+        seen = own.copy()
+        for a in range(bh):
+            for b in range(bw):
+                if own[a, b]:
+                    stack[top] = a * bw + b
+                    top += 1
+        while top > 0:
+            top -= 1
+            a, b = stack[top] // bw, stack[top] % bw
+            for da in range(-1, 2):
+                for db in range(-1, 2):
+                    a2, b2 = a + da, b + db
+                    if 0 <= a2 < bh and 0 <= b2 < bw and not seen[a2, b2]:
+                        if claim[a2, b2] and near[a2, b2]:
+                            seen[a2, b2] = True
+                            out[r0 + a2, c0 + b2] = pid
+                            stack[top] = a2 * bw + b2
+                            top += 1
 
 
 def fit_planes(
@@ -272,19 +477,18 @@ def fit_planes(
     if segments.n_regions == 0:
         return PlanesResult((), np.full(shape, -1, np.int32), segments.reason or "no regions")
     pts = normals.points.reshape(-1, 3).astype(np.float64)
-    nrm_all = np.nan_to_num(normals.normals.reshape(-1, 3).astype(np.float64))
-    seg = segments.labels.ravel()
-    order = np.argsort(seg, kind="stable")
-    bounds = np.searchsorted(seg[order], np.arange(segments.n_regions + 1))
+    nrm_all = np.nan_to_num(normals.normals.reshape(-1, 3).astype(np.float64), copy=False)
+    order, bounds = group_by_label(segments.labels, segments.n_regions)
     labels = np.full(len(pts), -1, dtype=np.int32)
     found: list[tuple[int, np.ndarray, float, float, np.ndarray]] = []
+    scratch = np.full(len(pts) + shape[-1], -1, dtype=np.int64)
     for r in range(segments.n_regions):
         idx = order[bounds[r] : bounds[r + 1]]
         rng = np.random.default_rng([params.seed, r])
         for _ in range(params.max_planes_per_region):
             if len(idx) < params.min_points:
                 break
-            pairs = _neighbour_pairs(idx, shape) if normals.organized else None
+            pairs = _neighbour_pairs(idx, shape, scratch) if normals.organized else None
             got = _extract(
                 pts[idx], nrm_all[idx] if params.use_normals else None, params, rng, pairs
             )
@@ -301,8 +505,9 @@ def fit_planes(
     planes: list[Plane] = []
     for pid, (r, n, off, thr, members) in enumerate(found):
         labels[members] = pid
-        c = pts[members].mean(axis=0)
-        rms = float(np.sqrt(np.mean((pts[members] @ n + off) ** 2)))
+        on = pts[members]
+        c, _ = _mean_and_scatter(on, np.ones(len(on), dtype=bool))
+        rms = float(np.sqrt(np.mean((on @ n + off) ** 2)))
         planes.append(Plane(pid, r, n, off, c, len(members), rms, thr))
     grid = labels.reshape(shape)
     if params.grow_back and normals.organized and planes:
@@ -319,21 +524,24 @@ def _recount(
 ) -> tuple[np.ndarray, list[Plane]]:
     """Update counts and centroids after grow-back; drop planes left too small; renumber."""
     flat = grid.ravel()
-    counts = np.bincount(flat[flat >= 0], minlength=len(planes))
+    on = flat >= 0
+    lab, on_pts = flat[on], pts[on]
+    counts = np.bincount(lab, minlength=len(planes))
+    # the centroids' sums, in point order as the mean of each plane's points adds them
+    sums = np.stack([np.bincount(lab, on_pts[:, i], len(planes)) for i in range(3)], axis=1)
     kept = [p for p in planes if counts[p.id] >= min_points]
     kept.sort(key=lambda p: -int(counts[p.id]))
     new_id = np.full(len(planes) + 1, -1, dtype=np.int64)
     out: list[Plane] = []
     for i, p in enumerate(kept):
         new_id[p.id] = i
-        members = pts[flat == p.id]
         out.append(
             Plane(
                 i,
                 p.region,
                 p.normal,
                 p.offset,
-                members.mean(axis=0),
+                sums[p.id] / counts[p.id],
                 int(counts[p.id]),
                 p.rms,
                 p.threshold,

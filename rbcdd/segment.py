@@ -26,6 +26,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
@@ -116,6 +117,84 @@ def _components(
     return labels
 
 
+@njit(cache=True)
+def _find(parent: np.ndarray, i: int) -> int:
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+@njit(cache=True)
+def _grid_growth_kernel(
+    pts: np.ndarray,
+    nrm: np.ndarray,
+    valid: np.ndarray,
+    seedable: np.ndarray,
+    cos_th: float,
+    edge_base_m: float,
+    edge_quad: float,
+) -> np.ndarray:
+    """:func:`_passing_edges` and :func:`_components` over the 4-connected grid, in one pass.
+
+    Edges are visited in :func:`_grid_pairs`' order (every right neighbour, then every lower
+    one, row by row), so a point that may not grow joins the same seed's region as there: the
+    last one over a passing edge from the smaller index, else the last from the larger.
+    Components are numbered in the order of their smallest point index, as scipy's are.
+    """
+    h, w = valid.shape
+    n = h * w
+    parent = np.arange(n)
+    from_lower = np.full(n, -1)
+    from_upper = np.full(n, -1)
+    for dr, dc in ((0, 1), (1, 0)):
+        for i in range(h - dr):
+            for j in range(w - dc):
+                i2, j2 = i + dr, j + dc
+                if not (valid[i, j] and valid[i2, j2]):
+                    continue
+                ax, ay, az = nrm[i, j, 0], nrm[i, j, 1], nrm[i, j, 2]
+                bx, by, bz = nrm[i2, j2, 0], nrm[i2, j2, 1], nrm[i2, j2, 2]
+                if not ax * bx + ay * by + az * bz > cos_th:
+                    continue
+                px, py, pz = pts[i, j, 0], pts[i, j, 1], pts[i, j, 2]
+                dx, dy, dz = pts[i2, j2, 0] - px, pts[i2, j2, 1] - py, pts[i2, j2, 2] - pz
+                rng = math.sqrt(px * px + py * py + pz * pz)
+                tol = edge_base_m + edge_quad * rng * rng
+                if not (
+                    abs(ax * dx + ay * dy + az * dz) < tol
+                    and abs(bx * dx + by * dy + bz * dz) < tol
+                ):
+                    continue
+                a, b = i * w + j, i2 * w + j2
+                seed_a, seed_b = seedable[i, j], seedable[i2, j2]
+                if seed_a and seed_b:
+                    ra, rb = _find(parent, a), _find(parent, b)
+                    if ra != rb:
+                        parent[max(ra, rb)] = min(ra, rb)
+                elif seed_a:
+                    from_lower[b] = a
+                elif seed_b:
+                    from_upper[a] = b
+    labels = np.full(n, -1)
+    comp_id = np.full(n, -1)
+    count = 0
+    for i in range(n):
+        if valid.flat[i] and seedable.flat[i]:
+            r = _find(parent, i)
+            if comp_id[r] < 0:
+                comp_id[r] = count
+                count += 1
+            labels[i] = comp_id[r]
+    for y in range(n):
+        if from_lower[y] >= 0:
+            labels[y] = labels[from_lower[y]]
+    for y in range(n):
+        if labels[y] < 0 and from_upper[y] >= 0:
+            labels[y] = labels[from_upper[y]]
+    return labels.reshape(h, w)
+
+
 def _relabel(labels: np.ndarray, min_size: int) -> tuple[np.ndarray, np.ndarray]:
     """Drop regions below ``min_size``; renumber the rest 0.. by decreasing size."""
     flat = labels.ravel()
@@ -131,21 +210,54 @@ def _relabel(labels: np.ndarray, min_size: int) -> tuple[np.ndarray, np.ndarray]
     return out.reshape(labels.shape), counts[order]
 
 
+@njit(cache=True)
+def _region_moments(pts: np.ndarray, labels: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mean (n, 3) and covariance (n, 3, 3) of the points of each of n regions.
+
+    Sums run in point order, as ``np.bincount`` adds its weights; a region without points
+    gets zeros. Points labelled -1 (or n and above) are ignored.
+    """
+    cnt = np.zeros(n)
+    mean = np.zeros((n, 3))
+    for i in range(labels.shape[0]):
+        r = labels[i]
+        if 0 <= r < n:
+            cnt[r] += 1.0
+            for k in range(3):
+                mean[r, k] += np.float64(pts[i, k])
+    for r in range(n):
+        c = max(cnt[r], 1.0)
+        cnt[r] = c
+        for k in range(3):
+            mean[r, k] /= c
+    cov = np.zeros((n, 3, 3))
+    for i in range(labels.shape[0]):
+        r = labels[i]
+        if 0 <= r < n:
+            dx = np.float64(pts[i, 0]) - mean[r, 0]
+            dy = np.float64(pts[i, 1]) - mean[r, 1]
+            dz = np.float64(pts[i, 2]) - mean[r, 2]
+            cov[r, 0, 0] += dx * dx
+            cov[r, 0, 1] += dx * dy
+            cov[r, 0, 2] += dx * dz
+            cov[r, 1, 1] += dy * dy
+            cov[r, 1, 2] += dy * dz
+            cov[r, 2, 2] += dz * dz
+    for r in range(n):
+        for a in range(3):
+            for b in range(a, 3):
+                cov[r, a, b] /= cnt[r]
+                cov[r, b, a] = cov[r, a, b]
+    return mean, cov
+
+
 def region_planes(
     pts: np.ndarray, labels: np.ndarray, n: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """PCA plane of each region: ``(normals (n, 3), centroids (n, 3), rms (n,))``."""
-    sel = labels >= 0
-    lab = labels[sel]
-    p = pts[sel].astype(np.float64)
-    cnt = np.bincount(lab, minlength=n).astype(np.float64)
-    cnt = np.maximum(cnt, 1.0)
-    mean = np.stack([np.bincount(lab, p[:, i], n) for i in range(3)], axis=1) / cnt[:, None]
-    d = p - mean[lab]
-    cov = np.empty((n, 3, 3))
-    for i in range(3):
-        for j in range(i, 3):
-            cov[:, i, j] = cov[:, j, i] = np.bincount(lab, d[:, i] * d[:, j], n) / cnt
+    mean, cov = _region_moments(
+        np.ascontiguousarray(pts.reshape(-1, 3)), np.ascontiguousarray(labels.ravel()), n
+    )
     evals, normals = smallest_eigvecs(cov)
     flip = np.einsum("ij,ij->i", normals, mean) > 0
     normals[flip] *= -1
@@ -327,7 +439,7 @@ def segment_planes(normals: NormalsResult, params: SegmentParams) -> SegmentResu
             np.full(valid.shape, -1, np.int32), 0, np.zeros(0, int), params.mode, "no valid points"
         )
     pts = normals.points.reshape(-1, 3).astype(np.float64)
-    nrm = np.nan_to_num(normals.normals.reshape(-1, 3).astype(np.float64))
+    nrm = np.nan_to_num(normals.normals.reshape(-1, 3).astype(np.float64), copy=False)
     curv = np.nan_to_num(normals.curvature.reshape(-1), nan=1.0)
     node_ok = valid.reshape(-1)
     n = len(pts)
@@ -343,13 +455,21 @@ def segment_planes(normals: NormalsResult, params: SegmentParams) -> SegmentResu
         labels = np.full(n, -1, dtype=np.int64)
         labels[idx] = lab
         a = b = np.zeros(0, dtype=np.int64)
+    elif normals.organized:
+        a = b = np.zeros(0, dtype=np.int64)
+        labels = _grid_growth_kernel(
+            pts.reshape(*valid.shape, 3),
+            nrm.reshape(*valid.shape, 3),
+            valid,
+            (curv <= params.curvature).reshape(valid.shape),
+            math.cos(math.radians(params.smoothness_deg)),
+            params.edge_base_m,
+            params.edge_quad,
+        )
     else:
-        if normals.organized:
-            a, b = _grid_pairs(valid.shape)
-        else:
-            nb = np.asarray(normals.neighbors)
-            a = np.repeat(np.arange(n), nb.shape[1] - 1)
-            b = nb[:, 1:].ravel()
+        nb = np.asarray(normals.neighbors)
+        a = np.repeat(np.arange(n), nb.shape[1] - 1)
+        b = nb[:, 1:].ravel()
         keep = node_ok[a] & node_ok[b]
         a, b = a[keep], b[keep]
         ok = _passing_edges(pts, nrm, a, b, params, tangent=True)
@@ -360,7 +480,10 @@ def segment_planes(normals: NormalsResult, params: SegmentParams) -> SegmentResu
     if params.mode == "fast" and normals.organized:
         if params.split_layers:
             labels, n_split = _split_layers_grid(
-                normals.points.astype(np.float64), np.nan_to_num(normals.normals), labels, params
+                pts.reshape(normals.points.shape),
+                nrm.reshape(normals.normals.shape).astype(normals.normals.dtype),  # NaN as 0
+                labels,
+                params,
             )
             labels, _ = _relabel(labels, params.min_region_size)
         if params.merge_coplanar:
