@@ -14,10 +14,15 @@ Two things the paper assumes away are handled here:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from rbcdd.normals import grid_normals, knn_normals
 from rbcdd.params import AlignParams
@@ -78,12 +83,25 @@ def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.eye(3) + s * kx + (1.0 - c) * (kx @ kx)
 
 
-@njit(cache=True)
-def _fma32(a: np.float32, b: np.float32, c: np.float32) -> np.float32:
-    # a * b is exact in double precision, so one double sum and a rounding to single is a
-    # fused multiply-add in single precision (but for ties of a double rounding, about once
-    # in 2^29): the operation a single-precision BLAS product accumulates with
-    return np.float32(np.float64(a) * np.float64(b) + np.float64(c))
+def _fma32_typing(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
+    """``a * b + c`` in single precision with one rounding (LLVM's ``fma``), for kernels.
+
+    It is the operation a single-precision BLAS product accumulates with, so a kernel that
+    uses it computes that product's values exactly.
+    """
+    sig = types.float32(types.float32, types.float32, types.float32)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        f32 = ir.FloatType()
+        fn = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(f32, [f32, f32, f32]), "llvm.fma.f32"
+        )
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+_fma32: Callable[..., Any] = intrinsic(_fma32_typing)
 
 
 @njit(cache=True)
@@ -92,7 +110,7 @@ def _rotate_kernel(flat: np.ndarray, R: np.ndarray) -> np.ndarray:
     for i in range(flat.shape[0]):
         x, y, z = flat[i, 0], flat[i, 1], flat[i, 2]
         for k in range(3):
-            out[i, k] = _fma32(z, R[k, 2], _fma32(y, R[k, 1], np.float32(x * R[k, 0])))
+            out[i, k] = _fma32(z, R[k, 2], _fma32(y, R[k, 1], x * R[k, 0]))
     return out
 
 

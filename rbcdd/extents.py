@@ -94,13 +94,20 @@ class ExtentsResult:
     reason: str = ""
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of two 3-vectors, the same products and differences without its overhead."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def plane_frame(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """In-plane (width, height) unit directions: width horizontal (+y for a wall facing us)."""
-    u = np.cross(normal, _Z)
+    u = _cross(normal, _Z)
     if np.linalg.norm(u) < 1e-6:  # a horizontal plane: width along y, "height" along x
         u = np.array([0.0, 1.0, 0.0]) - normal * normal[1]
     u /= np.linalg.norm(u)
-    v = np.cross(u, normal)
+    v = _cross(u, normal)
     if v[2] < 0 or (abs(v[2]) < 1e-9 and v[0] < 0):
         v = -v
     return u, v / np.linalg.norm(v)
@@ -124,35 +131,48 @@ def _hull_candidates_kernel(xy: np.ndarray) -> np.ndarray:
     # extremes in counter-clockwise order of their outward directions, from -x round to -x+y:
     # min x, min x+y, min y, max x-y, max x, max x+y, max y, min x-y (first index on ties)
     ext = np.zeros(8, dtype=np.int64)
-    best = np.empty(8)
-    for k in range(8):
-        best[k] = np.inf
+    best = np.full(8, np.inf)
     for i in range(m):
         x, y = xy[i, 0], xy[i, 1]
-        keys = (x, x + y, y, y - x, -x, -x - y, -y, x - y)
-        for k in range(8):
-            if keys[k] < best[k]:
-                best[k] = keys[k]
-                ext[k] = i
-    poly = np.empty((8, 2))
+        if x < best[0]:
+            best[0], ext[0] = x, i
+        if x + y < best[1]:
+            best[1], ext[1] = x + y, i
+        if y < best[2]:
+            best[2], ext[2] = y, i
+        if y - x < best[3]:
+            best[3], ext[3] = y - x, i
+        if -x < best[4]:
+            best[4], ext[4] = -x, i
+        if -x - y < best[5]:
+            best[5], ext[5] = -x - y, i
+        if -y < best[6]:
+            best[6], ext[6] = -y, i
+        if x - y < best[7]:
+            best[7], ext[7] = x - y, i
+    px = np.empty(8)
+    py = np.empty(8)
     n = 0
     for k in range(8):
-        px, py = xy[ext[k], 0], xy[ext[k], 1]
-        if n == 0 or px != poly[n - 1, 0] or py != poly[n - 1, 1]:
-            poly[n, 0], poly[n, 1] = px, py
+        qx, qy = xy[ext[k], 0], xy[ext[k], 1]
+        if n == 0 or qx != px[n - 1] or qy != py[n - 1]:
+            px[n], py[n] = qx, qy
             n += 1
-    if n > 1 and poly[n - 1, 0] == poly[0, 0] and poly[n - 1, 1] == poly[0, 1]:
+    if n > 1 and px[n - 1] == px[0] and py[n - 1] == py[0]:
         n -= 1
     keep = np.ones(m, dtype=np.bool_)
     if n < 3:
         return keep
+    ex = np.empty(n)
+    ey = np.empty(n)
+    for k in range(n):
+        ex[k] = px[(k + 1) % n] - px[k]
+        ey[k] = py[(k + 1) % n] - py[k]
     for i in range(m):
         x, y = xy[i, 0], xy[i, 1]
         inside = True
         for k in range(n):
-            k2 = (k + 1) % n
-            ex, ey = poly[k2, 0] - poly[k, 0], poly[k2, 1] - poly[k, 1]
-            if not ex * (y - poly[k, 1]) - ey * (x - poly[k, 0]) > 0:
+            if not ex[k] * (y - py[k]) - ey[k] * (x - px[k]) > 0:
                 inside = False
                 break
         keep[i] = not inside
@@ -385,18 +405,40 @@ def _fill(
     ab = (pts - center) @ axes[:, :2] + size[:2] / 2
     nx = max(1, int(np.ceil(size[0] / cell)))
     ny = max(1, int(np.ceil(size[1] / cell)))
-    ix = np.clip((ab[:, 0] / cell).astype(np.int64), 0, nx - 1)
-    iy = np.clip((ab[:, 1] / cell).astype(np.int64), 0, ny - 1)
-    occupied = np.zeros((ny, nx), dtype=bool)
-    occupied[iy, ix] = True
-    fill = float(occupied.mean())
+    return _fill_kernel(ab, cell, nx, ny)
+
+
+@njit(cache=True)
+def _fill_kernel(ab: np.ndarray, cell: float, nx: int, ny: int) -> float:
+    """:func:`_fill` from the points' face coordinates ``ab`` (M, 2), metres from a corner."""
+    occupied = np.zeros((ny, nx), dtype=np.bool_)
+    for i in range(ab.shape[0]):
+        ix = min(max(int(ab[i, 0] / cell), 0), nx - 1)
+        iy = min(max(int(ab[i, 1] / cell), 0), ny - 1)
+        occupied[iy, ix] = True
     # a surface cut across its whole width (shelf boards before a wall) is not one surface:
     # rows between the first and last that hold (almost) no points make the fill 0
-    rows = occupied.mean(axis=1) >= 0.1
-    first, last = int(np.argmax(rows)), ny - 1 - int(np.argmax(rows[::-1]))
-    if ny >= 4 and not rows[first : last + 1].all():
+    total = 0
+    first, last = -1, -1
+    for r in range(ny):
+        count = 0
+        for c in range(nx):
+            count += occupied[r, c]
+        total += count
+        if count / nx >= 0.1:
+            if first < 0:
+                first = r
+            last = r
+    if ny >= 4 and first >= 0:
+        for r in range(first, last + 1):
+            count = 0
+            for c in range(nx):
+                count += occupied[r, c]
+            if not count / nx >= 0.1:
+                return 0.0
+    if ny >= 4 and first < 0:
         return 0.0
-    return fill
+    return total / (nx * ny)
 
 
 def measure_extents(
@@ -418,9 +460,9 @@ def measure_extents(
     fills = []
     angle = normals.pixel_angle if np.isfinite(normals.pixel_angle) else None
     for p in planes.planes:
-        idx = order[bounds[p.id] : bounds[p.id + 1]]
-        boxes.append(box_of(pts[idx], p, params.method))
-        fills.append(_fill(pts[idx], *boxes[-1], angle))
+        on = pts[order[bounds[p.id] : bounds[p.id + 1]]]
+        boxes.append(box_of(on, p, params.method))
+        fills.append(_fill(on, *boxes[-1], angle))
     if normals.organized:
         clips = _clipping(normals, planes, boxes, params.clip_fraction)
     else:

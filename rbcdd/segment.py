@@ -197,17 +197,37 @@ def _grid_growth_kernel(
 
 def _relabel(labels: np.ndarray, min_size: int) -> tuple[np.ndarray, np.ndarray]:
     """Drop regions below ``min_size``; renumber the rest 0.. by decreasing size."""
-    flat = labels.ravel()
-    pos = flat >= 0
-    if not pos.any():
+    flat = np.ascontiguousarray(labels).ravel()
+    counts = _label_counts(flat)
+    if not counts.any():
         return np.full(labels.shape, -1, dtype=np.int32), np.zeros(0, dtype=np.int64)
-    counts = np.bincount(flat[pos])
     kept = np.flatnonzero(counts >= min_size)
     order = kept[np.argsort(-counts[kept], kind="stable")]
     new_id = np.full(len(counts), -1, dtype=np.int64)
     new_id[order] = np.arange(len(order))
-    out = np.where(pos, new_id[np.maximum(flat, 0)], -1).astype(np.int32)
-    return out.reshape(labels.shape), counts[order]
+    return _map_labels(flat, new_id).reshape(labels.shape), counts[order]
+
+
+@njit(cache=True)
+def _label_counts(flat: np.ndarray) -> np.ndarray:
+    """``np.bincount`` of the labels >= 0 (empty when there are none)."""
+    top = -1
+    for v in flat:
+        top = max(top, v)
+    counts = np.zeros(top + 1, dtype=np.int64)
+    for v in flat:
+        if v >= 0:
+            counts[v] += 1
+    return counts
+
+
+@njit(cache=True)
+def _map_labels(flat: np.ndarray, new_id: np.ndarray) -> np.ndarray:
+    """int32 ``new_id[label]`` for labels >= 0, -1 elsewhere."""
+    out = np.empty(flat.shape[0], dtype=np.int32)
+    for i in range(flat.shape[0]):
+        out[i] = new_id[flat[i]] if flat[i] >= 0 else -1
+    return out
 
 
 @njit(cache=True)
@@ -380,13 +400,45 @@ def _merge(
 def _grid_touching_pairs(labels: np.ndarray) -> np.ndarray:
     """Pairs of region ids that touch, across a band of unsegmented pixels up to a few wide."""
     dist, (ii, jj) = ndimage.distance_transform_edt(labels < 0, return_indices=True)
-    near = np.where(dist <= _MERGE_REACH_PX, labels[ii, jj], -1)
-    pairs = []
-    for x, y in ((near[:, :-1], near[:, 1:]), (near[:-1, :], near[1:, :])):
-        diff = (x != y) & (x >= 0) & (y >= 0)
-        pairs.append(np.stack([np.minimum(x[diff], y[diff]), np.maximum(x[diff], y[diff])], axis=1))
-    allp = np.concatenate(pairs)
-    return np.unique(allp, axis=0) if len(allp) else allp.reshape(0, 2)
+    pairs = _touching_kernel(np.ascontiguousarray(labels), dist, ii, jj, float(_MERGE_REACH_PX))
+    return pairs.astype(labels.dtype)
+
+
+@njit(cache=True)
+def _touching_kernel(
+    labels: np.ndarray, dist: np.ndarray, ii: np.ndarray, jj: np.ndarray, reach: float
+) -> np.ndarray:
+    """Sorted unique (P, 2) pairs ``a < b`` of labels that meet between 4-neighbours once each
+    unlabelled pixel within ``reach`` takes its nearest labelled pixel's label."""
+    h, w = labels.shape
+    near = np.full((h, w), -1, dtype=np.int64)
+    top = -1
+    for i in range(h):
+        for j in range(w):
+            if dist[i, j] <= reach:
+                near[i, j] = labels[ii[i, j], jj[i, j]]
+                top = max(top, near[i, j])
+    touch = np.zeros((top + 1, top + 1), dtype=np.bool_)
+    count = 0
+    for i in range(h):
+        for j in range(w):
+            x = near[i, j]
+            if x < 0:
+                continue
+            for y in (near[i, j + 1] if j + 1 < w else -1, near[i + 1, j] if i + 1 < h else -1):
+                if y >= 0 and y != x:
+                    a, b = min(x, y), max(x, y)
+                    if not touch[a, b]:
+                        touch[a, b] = True
+                        count += 1
+    out = np.empty((count, 2), dtype=np.int64)
+    k = 0
+    for a in range(top + 1):
+        for b in range(a + 1, top + 1):
+            if touch[a, b]:
+                out[k, 0], out[k, 1] = a, b
+                k += 1
+    return out
 
 
 def classic_region_growing(
