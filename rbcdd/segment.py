@@ -34,7 +34,6 @@ from scipy.sparse.csgraph import connected_components
 from rbcdd.normals import NormalsResult, smallest_eigvecs
 from rbcdd.params import SegmentParams
 
-_GRID_OFFSETS = ((0, 1), (1, 0))  # 4-connected, as organized-cloud segmenters grow
 _MERGE_REACH_PX = 6
 _SPLIT_SEPARATION = 3.0  # Ashman's D between the two layers' smoothed offsets
 
@@ -65,21 +64,6 @@ class SegmentResult:
 def edge_tolerance(rng: np.ndarray, params: SegmentParams) -> np.ndarray:
     """Tangent-plane distance (m) beyond which neighbours at range ``rng`` (m) are not joined."""
     return params.edge_base_m + params.edge_quad * rng * rng
-
-
-def _grid_pairs(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """Flat index pairs of grid neighbours (each pair once)."""
-    h, w = shape
-    idx = np.arange(h * w).reshape(h, w)
-    a_parts, b_parts = [], []
-    for dr, dc in _GRID_OFFSETS:
-        if dc >= 0:
-            a, b = idx[: h - dr, : w - dc], idx[dr:, dc:]
-        else:
-            a, b = idx[: h - dr, -dc:], idx[dr:, : w + dc]
-        a_parts.append(a.ravel())
-        b_parts.append(b.ravel())
-    return np.concatenate(a_parts), np.concatenate(b_parts)
 
 
 def _passing_edges(
@@ -135,12 +119,14 @@ def _grid_growth_kernel(
     edge_base_m: float,
     edge_quad: float,
 ) -> np.ndarray:
-    """:func:`_passing_edges` and :func:`_components` over the 4-connected grid, in one pass.
+    """:func:`_passing_edges` and :func:`_components` over the 4-connected grid (as
+    organized-cloud segmenters grow), in one pass.
 
-    Edges are visited in :func:`_grid_pairs`' order (every right neighbour, then every lower
-    one, row by row), so a point that may not grow joins the same seed's region as there: the
-    last one over a passing edge from the smaller index, else the last from the larger.
-    Components are numbered in the order of their smallest point index, as scipy's are.
+    Edges are visited as the edge list of every right neighbour, then every lower one, row by
+    row, would list them, so a point that may not grow joins the same seed's region as
+    :func:`_components` makes it: the last one over a passing edge from the smaller index,
+    else the last from the larger. Components are numbered in the order of their smallest
+    point index, as scipy's are.
     """
     h, w = valid.shape
     n = h * w

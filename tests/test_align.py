@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scenes import heading_towards, render, robot_at, wall_with_door
 
-from rbcdd.align import align, rot_z, rotation_between
+from rbcdd.align import align, rot_z, rotate_points, rotation_between
 from rbcdd.params import AlignParams
 
 
@@ -110,3 +110,27 @@ def test_unorganized_clouds_are_aligned_too() -> None:
     res = align(pts, None, None, AlignParams())
     assert res.points.shape == pts.shape
     assert res.heading_deg == pytest.approx(psi, abs=1.5)
+
+
+def test_rotate_points_is_the_single_precision_product_with_fused_steps() -> None:
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(-5, 5, size=(40, 50, 3)).astype(np.float32)
+    pts[3, 4] = np.nan
+    R = rot_z(33.0) @ rotation_between(np.array([0.05, -0.02, 1.0]), np.array([0.0, 0.0, 1.0]))
+    got = rotate_points(pts, R)
+    assert got.shape == pts.shape and got.dtype == np.float32
+    assert (
+        np.isnan(got[3, 4]).all()
+        and np.isfinite(np.delete(got.reshape(-1, 3), 3 * 50 + 4, 0)).all()
+    )
+    # each coordinate is ((x r0) + y r1) + z r2 in float32, each step one rounding
+    x, y, z = (pts[..., i].astype(np.float64) for i in range(3))
+    R32 = R.astype(np.float32).astype(np.float64)
+    for k in range(3):
+        acc = (x * R32[k, 0]).astype(np.float32)
+        acc = (y * R32[k, 1] + acc).astype(np.float32)
+        acc = (z * R32[k, 2] + acc).astype(np.float32)
+        np.testing.assert_array_equal(got[..., k], acc)
+    np.testing.assert_allclose(got, pts @ R.T, rtol=0, atol=1e-5, equal_nan=True)
+    quarter = rotate_points(np.array([1.0, 0.0, 0.0]), rot_z(90.0))
+    np.testing.assert_allclose(quarter, [0.0, 1.0, 0.0], rtol=0, atol=1e-7)

@@ -6,9 +6,21 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scenes import heading_towards, render, robot_at, wall_with_door
+from scipy.spatial import ConvexHull, QhullError
 
-from rbcdd.extents import box_of, min_area_rect, plane_frame
+from rbcdd.extents import (
+    _boundary,
+    _cross,
+    _edge_flags,
+    _fill,
+    box_of,
+    hull_candidates,
+    min_area_rect,
+    plane_frame,
+)
 from rbcdd.params import Params
 from rbcdd.pipeline import detect
 from rbcdd.planes import Plane
@@ -118,3 +130,71 @@ def test_every_method_gives_a_box_per_plane() -> None:
         assert len(res.extents.extents) == len(res.planes.planes)
         assert res.extents.method == method
         assert res.decision.closed_door
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(3, 400))
+def test_hull_candidates_keep_every_hull_vertex(seed: int, n: int) -> None:
+    rng = np.random.default_rng(seed)
+    xy = rng.normal(size=(n, 2)) * rng.uniform(0.1, 3.0, 2)
+    if n > 20:
+        xy[: n // 4] = np.round(xy[: n // 4], 1)  # ties and collinear points
+    keep = hull_candidates(xy)
+    try:
+        vertices = ConvexHull(xy).vertices
+    except QhullError:
+        return
+    assert keep[vertices].all()
+
+
+def test_hull_candidates_drop_a_dense_grids_interior() -> None:
+    gx, gy = np.meshgrid(np.arange(30.0), np.arange(20.0))
+    xy = np.column_stack([gx.ravel(), gy.ravel()])
+    keep = hull_candidates(xy)
+    on_edge = (xy[:, 0] % 29 == 0) | (xy[:, 1] % 19 == 0)
+    np.testing.assert_array_equal(keep, on_edge)  # the octagon is the rectangle itself
+    angle, hull = min_area_rect(xy)
+    assert angle == 0.0 and len(hull) == 4
+
+
+def test_fill_of_a_full_face_a_cut_face_and_a_sparse_one() -> None:
+    g = np.stack(np.meshgrid(np.linspace(0, 0.9, 46), np.linspace(0, 2.0, 101)), -1).reshape(-1, 2)
+    face = np.column_stack([np.full(len(g), 2.0), g[:, 0] - 0.45, g[:, 1] - 1.0])
+    plane = Plane(0, 0, np.array([-1.0, 0.0, 0.0]), 2.0, np.array([2.0, 0.0, 0.0]), 1, 0.0, 0.01)
+    box = box_of(face, plane, "hull_rect")
+    assert _fill(face, *box, None) == 1.0
+    cut = face[np.abs(face[:, 2]) > 0.3]  # a band 0.6 m high with no points, across the width
+    assert _fill(cut, *box_of(cut, plane, "hull_rect"), None) == 0.0
+    left = face[face[:, 1] < -0.2]  # a quarter of the width, spread over the whole box
+    both = np.vstack([left, face[face[:, 1] > 0.44]])
+    fill = _fill(both, *box_of(both, plane, "hull_rect"), 0.02 / 2.0)
+    assert 0.2 < fill < 0.4
+
+
+def test_boundary_marks_pixels_beside_another_label_or_the_border() -> None:
+    labels = np.full((5, 6), 1, dtype=np.int32)
+    labels[2, 3] = -1
+    want = np.ones((5, 6), dtype=bool)
+    want[1:4, 1:5] = False
+    want[1:4, 2:5] = True  # the hole's 8 neighbours, and the hole itself
+    want[1:4, 1] = False
+    np.testing.assert_array_equal(_boundary(labels), want)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_cross_is_numpys_cross(seed: int) -> None:
+    a, b = np.random.default_rng(seed).normal(size=(2, 3))
+    np.testing.assert_array_equal(_cross(a, b), np.cross(a, b))
+
+
+def test_edge_flags_are_only_on_the_planes_boundaries() -> None:
+    res, _ = _door(1.6, 60.0)
+    rows, cols, boundary, border, missing, occluded, depth = _edge_flags(
+        res.normals,  # type: ignore[attr-defined]
+        res.planes,  # type: ignore[attr-defined]
+    )
+    on = _boundary(res.planes.labels)[rows, cols]  # type: ignore[attr-defined]
+    np.testing.assert_array_equal(boundary, on)
+    assert not (border | missing | occluded)[~on].any() and np.isnan(depth[~on]).all()
+    assert border.any() and occluded.any() and np.isfinite(depth[occluded]).all()

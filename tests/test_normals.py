@@ -7,11 +7,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scenes import render, robot_at, wall_with_door
+from scipy import ndimage
 
 from rbcdd.normals import (
     depth_edges,
     estimate_normals,
+    grid_normals,
     knn_normals,
+    median3x3,
     smallest_eigvecs,
     window_half_widths,
 )
@@ -89,3 +92,75 @@ def test_stride_decimates_the_grid(stride: int) -> None:
     pts = render(wall_with_door(), robot_at(2.0, 90.0), 0.0)
     res = estimate_normals(pts, NormalParams(grid_stride=stride))
     assert res.points.shape[:2] == pts[::stride, ::stride].shape[:2]
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(1, 9),
+    st.integers(1, 9),
+    st.integers(0, 2**31 - 1),
+)
+def test_median3x3_is_ndimage_median_filter(h: int, w: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    image = rng.normal(size=(h, w)).round(1)  # ties too
+    image[rng.random((h, w)) < 0.2] = np.inf
+    expected = ndimage.median_filter(image, size=3, mode="nearest")
+    np.testing.assert_array_equal(median3x3(image), expected)
+
+
+def _grid_normals_vectorised(
+    points: np.ndarray, half_window: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The integral-image normals written with numpy alone (the pre-compiled implementation)."""
+    h, w, _ = points.shape
+    valid = np.isfinite(points).all(axis=2)
+    centre = np.nanmean(points[valid], axis=0)
+    p = np.where(valid[..., None], points - centre, 0.0).astype(np.float64)
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
+    chans = np.stack([valid, x, y, z, x * x, x * y, x * z, y * y, y * z, z * z], axis=-1)
+    integral = np.zeros((h + 1, w + 1, 10))
+    integral[1:, 1:] = np.cumsum(np.cumsum(chans, axis=0), axis=1)
+    rows, cols = np.nonzero(valid)
+    r = half_window[rows, cols]
+    r0, r1 = np.clip(rows - r, 0, h), np.clip(rows + r + 1, 0, h)
+    c0, c1 = np.clip(cols - r, 0, w), np.clip(cols + r + 1, 0, w)
+    s = integral[r1, c1] - integral[r0, c1] - integral[r1, c0] + integral[r0, c0]
+    n = s[:, 0]
+    mean = s[:, 1:4] / n[:, None]
+    second = s[:, 4:] / n[:, None]
+    cov = np.empty((len(n), 3, 3))
+    cov[:, 0, 0] = second[:, 0] - mean[:, 0] ** 2
+    cov[:, 0, 1] = cov[:, 1, 0] = second[:, 1] - mean[:, 0] * mean[:, 1]
+    cov[:, 0, 2] = cov[:, 2, 0] = second[:, 2] - mean[:, 0] * mean[:, 2]
+    cov[:, 1, 1] = second[:, 3] - mean[:, 1] ** 2
+    cov[:, 1, 2] = cov[:, 2, 1] = second[:, 4] - mean[:, 1] * mean[:, 2]
+    cov[:, 2, 2] = second[:, 5] - mean[:, 2] ** 2
+    evals, normal = smallest_eigvecs(cov)
+    evals = np.clip(evals, 0.0, None)
+    total = evals.sum(axis=1)
+    curv = np.where(total > 0, evals[:, 0] / np.where(total > 0, total, 1.0), 0.0)
+    normal[np.einsum("ij,ij->i", normal, points[rows, cols]) > 0] *= -1.0
+    enough = n >= 3
+    normals = np.full((h, w, 3), np.nan, dtype=np.float32)
+    curvature = np.full((h, w), np.nan, dtype=np.float32)
+    normals[rows[enough], cols[enough]] = normal[enough]
+    curvature[rows[enough], cols[enough]] = curv[enough]
+    ok = np.zeros((h, w), dtype=bool)
+    ok[rows[enough], cols[enough]] = True
+    return normals, curvature, ok
+
+
+def test_grid_normals_are_the_vectorised_formula_to_the_last_bit() -> None:
+    pts = render(wall_with_door(recess=0.1), robot_at(2.5, 60.0), 30.0, noise_m=0.004)
+    sub = np.ascontiguousarray(pts[::3, ::3])
+    sub[40:44, 50:60] = np.nan  # a hole, and isolated points whose windows hold too few
+    sub[100, ::7] = np.nan
+    half = window_half_widths(sub, 3.0 / 525.0, NormalParams(), stride=3)
+    half[::5, ::5] = 0  # single-point windows: no normal
+    got = grid_normals(sub, half)
+    want = _grid_normals_vectorised(sub, half)
+    assert want[2].sum() > 0.9 * np.isfinite(sub).all(axis=2).sum()
+    assert not want[2][::5, ::5].any()
+    for g, e in zip(got, want, strict=True):
+        assert g.dtype == e.dtype
+        np.testing.assert_array_equal(g, e)

@@ -3,12 +3,22 @@
 from __future__ import annotations
 
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scenes import render, robot_at, wall_with_door
 
 from rbcdd.align import align
 from rbcdd.normals import NormalsResult, estimate_normals
 from rbcdd.params import AlignParams, NormalParams, PlaneParams, SegmentParams
-from rbcdd.planes import fit_plane_lsq, fit_planes, ransac_plane
+from rbcdd.planes import (
+    _best_oriented,
+    _grow_back,
+    _neighbour_pairs,
+    fit_plane_lsq,
+    fit_planes,
+    group_by_label,
+    ransac_plane,
+)
 from rbcdd.segment import SegmentResult, segment_planes
 
 
@@ -89,3 +99,99 @@ def test_ransac_is_deterministic_for_a_seed() -> None:
     b = fit_planes(normals, seg, PlaneParams(seed=3))
     assert [p.offset for p in a.planes] == [p.offset for p in b.planes]
     assert (a.labels == b.labels).all()
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(0, 6), st.integers(0, 300))
+def test_group_by_label_is_a_stable_argsort(seed: int, n: int, size: int) -> None:
+    labels = np.random.default_rng(seed).integers(-1, n + 2, size=size).astype(np.int32)
+    order, bounds = group_by_label(labels, n)  # labels >= n belong to no group
+    sort = np.argsort(labels, kind="stable")
+    want = np.searchsorted(labels[sort], np.arange(n + 1))
+    for k in range(n):
+        np.testing.assert_array_equal(order[bounds[k] : bounds[k + 1]], sort[want[k] : want[k + 1]])
+    assert bounds[0] == 0 and bounds[-1] == len(order) == ((labels >= 0) & (labels < n)).sum()
+
+
+def test_best_oriented_takes_the_hypothesis_with_most_inliers() -> None:
+    rng = np.random.default_rng(2)
+    sample = np.column_stack([rng.uniform(-1, 1, (300, 2)), np.zeros(300)])  # the plane z = 0
+    sample[:40, 2] = rng.uniform(0.2, 1.0, 40)  # 40 points off it
+    origins = np.array([[0.0, 0.0, 0.5], [0.3, 0.2, 0.0], [0.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    normals = np.array([[0.0, 0.0, 2.0], [0.0, 0.0, 0.0], [0.0, 0.0, -3.0], [0.0, 0.0, 1.0]])
+    normal, offset, found = _best_oriented(sample, origins, normals, 0.01)
+    # z = 0.5 has no inliers, the zero normal is skipped, and of the two equal planes z = 0
+    # the first wins
+    assert found
+    np.testing.assert_allclose(normal, [0.0, 0.0, -1.0])
+    assert offset == 0.0
+    _, _, found = _best_oriented(sample, origins[:2], np.zeros((2, 3)), 0.01)
+    assert not found
+
+
+def test_lsq_on_a_mask_is_lsq_on_the_masked_points() -> None:
+    rng = np.random.default_rng(4)
+    pts = rng.normal(size=(400, 3)) * [1.0, 1.0, 0.01] + [0.0, 0.0, 2.0]
+    mask = rng.random(400) < 0.6
+    for got, want in zip(fit_plane_lsq(pts, mask), fit_plane_lsq(pts[mask]), strict=True):
+        np.testing.assert_array_equal(got, want)
+    n, off, c, rms = fit_plane_lsq(pts)
+    assert abs(abs(n[2]) - 1.0) < 1e-3 and abs(off - (-2.0 if n[2] > 0 else 2.0)) < 5e-3
+    np.testing.assert_allclose(c, pts.mean(axis=0), rtol=1e-12)
+    assert 0.008 < rms < 0.012
+
+
+def test_neighbour_pairs_of_a_grid_patch_with_lent_scratch() -> None:
+    shape = (4, 5)
+    idx = np.array([0, 1, 2, 5, 6, 9, 19])  # a 3-2 staircase, a right-edge point, the last
+    scratch = np.full(4 * 5 + 5, -1, dtype=np.int64)
+    got = _neighbour_pairs(idx, shape, scratch)
+    # right: 0-1, 1-2, 5-6; down: 0-5, 1-6 (local indices); 9 and 19 have no neighbour in idx
+    np.testing.assert_array_equal(got, [[0, 1], [1, 2], [3, 4], [0, 3], [1, 4]])
+    assert (scratch == -1).all()
+    np.testing.assert_array_equal(_neighbour_pairs(idx, shape), got)
+
+
+def _grow_back_with_ndimage(
+    points: np.ndarray, valid: np.ndarray, labels: np.ndarray, planes: list, reach: int
+) -> np.ndarray:
+    """Grow-back written with distance transforms and connected components."""
+    from scipy import ndimage
+
+    out = labels.copy()
+    h, w = labels.shape
+    sizes = np.array([p.n_points for p in planes])
+    objects = ndimage.find_objects(labels + 1, max_label=len(planes))
+    for p in planes:
+        sl = objects[p.id]
+        if sl is None:
+            continue
+        r0, r1 = max(sl[0].start - reach, 0), min(sl[0].stop + reach, h)
+        c0, c1 = max(sl[1].start - reach, 0), min(sl[1].stop + reach, w)
+        block = out[r0:r1, c0:c1]
+        own = block == p.id
+        with np.errstate(invalid="ignore"):
+            on_plane = np.abs(points[r0:r1, c0:c1] @ p.normal + p.offset) < p.threshold
+        smaller = np.where(block >= 0, sizes[np.maximum(block, 0)] < p.n_points, True)
+        claim = valid[r0:r1, c0:c1] & on_plane & smaller & ~own
+        if not own.any() or not claim.any():
+            continue
+        near = ndimage.distance_transform_cdt(~own, metric="chessboard") <= reach
+        comp, _ = ndimage.label((claim & near) | own, structure=np.ones((3, 3)))
+        touching = np.unique(comp[own])
+        block[np.isin(comp, touching[touching > 0]) & ~own] = p.id
+    return out
+
+
+def test_grow_back_is_the_connected_claimable_band() -> None:
+    pts = render(wall_with_door(recess=0.1), robot_at(2.5, 70.0), 0.0, noise_m=0.004)
+    aligned = align(pts, 0.0, "cli", AlignParams(refine_heading=False)).points
+    normals = estimate_normals(aligned, NormalParams())
+    seg = segment_planes(normals, SegmentParams())
+    bare = fit_planes(normals, seg, PlaneParams(grow_back=False))
+    pts64 = normals.points.astype(np.float64)
+    for reach in (3, 12):
+        got = _grow_back(pts64, normals.valid, bare.labels, list(bare.planes), reach)
+        want = _grow_back_with_ndimage(pts64, normals.valid, bare.labels, list(bare.planes), reach)
+        np.testing.assert_array_equal(got, want)
+        assert (got >= 0).sum() > (bare.labels >= 0).sum()

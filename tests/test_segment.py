@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from scenes import heading_towards, render, robot_at, wall_with_door
@@ -9,7 +11,17 @@ from scenes import heading_towards, render, robot_at, wall_with_door
 from rbcdd.align import align
 from rbcdd.normals import NormalsResult, estimate_normals
 from rbcdd.params import AlignParams, NormalParams, SegmentParams
-from rbcdd.segment import classic_region_growing, region_planes, segment_planes
+from rbcdd.segment import (
+    _components,
+    _grid_growth_kernel,
+    _grid_touching_pairs,
+    _passing_edges,
+    _region_moments,
+    _relabel,
+    classic_region_growing,
+    region_planes,
+    segment_planes,
+)
 
 
 def _normals(
@@ -159,3 +171,76 @@ def test_min_region_size_drops_small_regions_with_a_reason() -> None:
 def test_merging_never_joins_the_leaf_and_its_wall(merge: bool) -> None:
     res = segment_planes(_normals(noise=0.003), SegmentParams(merge_coplanar=merge))
     assert res.labels[120, 160] != res.labels[120, 20]
+
+
+def _grid_edge_list(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Flat index pairs of 4-neighbours: every right neighbour, then every lower one."""
+    h, w = shape
+    idx = np.arange(h * w).reshape(h, w)
+    a = np.concatenate([idx[:, :-1].ravel(), idx[:-1, :].ravel()])
+    b = np.concatenate([idx[:, 1:].ravel(), idx[1:, :].ravel()])
+    return a, b
+
+
+@pytest.mark.parametrize("curvature", [1.0, 0.002])
+def test_grid_growth_is_the_components_of_the_passing_edge_list(curvature: float) -> None:
+    normals = _normals(60.0, 2.5, noise=0.004)
+    params = SegmentParams(curvature=curvature)
+    valid = normals.valid
+    pts = normals.points.reshape(-1, 3).astype(np.float64)
+    nrm = np.nan_to_num(normals.normals.reshape(-1, 3).astype(np.float64))
+    curv = np.nan_to_num(normals.curvature.reshape(-1), nan=1.0)
+    seedable = curv <= params.curvature
+    a, b = _grid_edge_list(valid.shape)
+    keep = valid.ravel()[a] & valid.ravel()[b]
+    a, b = a[keep], b[keep]
+    ok = _passing_edges(pts, nrm, a, b, params, tangent=True)
+    want = _components(len(pts), a[ok], b[ok], valid.ravel(), seedable).reshape(valid.shape)
+    got = _grid_growth_kernel(
+        pts.reshape(*valid.shape, 3),
+        nrm.reshape(*valid.shape, 3),
+        valid,
+        seedable.reshape(valid.shape),
+        math.cos(math.radians(params.smoothness_deg)),
+        params.edge_base_m,
+        params.edge_quad,
+    )
+    if curvature < 1.0:
+        assert 0 < (~seedable & valid.ravel()).sum() < valid.sum()  # both kinds of points
+    # the same regions, numbered alike once renumbered by size
+    np.testing.assert_array_equal(_relabel(got, 1)[0], _relabel(want, 1)[0])
+    np.testing.assert_array_equal(got >= 0, want >= 0)
+
+
+def test_region_moments_are_each_regions_mean_and_covariance() -> None:
+    rng = np.random.default_rng(5)
+    pts = rng.normal(size=(500, 3)).astype(np.float32)
+    labels = rng.integers(-1, 3, size=500)  # region 3 is empty
+    mean, cov = _region_moments(pts, labels, 4)
+    for r in range(3):
+        sel = pts[labels == r].astype(np.float64)
+        np.testing.assert_allclose(mean[r], sel.mean(axis=0), rtol=1e-12)
+        np.testing.assert_allclose(cov[r], np.cov(sel.T, bias=True), rtol=1e-10, atol=1e-14)
+    np.testing.assert_array_equal(mean[3], 0.0)
+    np.testing.assert_array_equal(cov[3], 0.0)
+
+
+def test_relabel_drops_small_regions_and_numbers_by_size() -> None:
+    labels = np.array([[0, 0, 1], [2, 2, 2], [-1, 1, 5]])
+    out, sizes = _relabel(labels, 2)
+    # region 2 (3 points) first; 0 and 1 (2 each) keep their order; 5 (1 point) is dropped
+    np.testing.assert_array_equal(out, [[1, 1, 2], [0, 0, 0], [-1, 2, -1]])
+    np.testing.assert_array_equal(sizes, [3, 2, 2])
+    assert out.dtype == np.int32
+    empty, none = _relabel(np.full((2, 2), -1), 1)
+    assert (empty == -1).all() and len(none) == 0
+
+
+def test_touching_pairs_reach_across_a_narrow_gap_only() -> None:
+    labels = np.full((20, 40), -1, dtype=np.int32)
+    labels[:, :10] = 0
+    labels[:, 14:20] = 1  # 4 px from region 0: they touch across the gap
+    labels[:, 35:] = 2  # 15 px from region 1: too far
+    labels[0, 37] = 3  # inside region 2's area, next to it
+    np.testing.assert_array_equal(_grid_touching_pairs(labels), [[0, 1], [2, 3]])
+    assert _grid_touching_pairs(np.full((5, 5), -1, dtype=np.int32)).shape == (0, 2)
