@@ -274,17 +274,30 @@ def _neighbour_pairs(
     can lend (it is left all -1 again).
     """
     h, w = shape[0], shape[1]
-    # local index of every grid point (-1 outside idx), one slot past the end for the last row
     if local is None:
         local = np.full(h * w + w, -1, dtype=np.int64)
-    local[idx] = np.arange(len(idx))
-    pairs = []
-    for step, ok in ((1, idx % w < w - 1), (w, idx < (h - 1) * w)):
-        j = local[idx + step]
-        keep = ok & (j >= 0)
-        pairs.append(np.stack([np.flatnonzero(keep), j[keep]], axis=1))
-    local[idx] = -1
-    return np.concatenate(pairs)
+    return _neighbour_pairs_kernel(np.ascontiguousarray(idx, dtype=np.int64), h, w, local)
+
+
+@njit(cache=True)
+def _neighbour_pairs_kernel(idx: np.ndarray, h: int, w: int, local: np.ndarray) -> np.ndarray:
+    # local index of every grid point (-1 outside idx), one slot past the end for the last row
+    m = idx.shape[0]
+    for i in range(m):
+        local[idx[i]] = i
+    out = np.empty((2 * m, 2), dtype=np.int64)
+    k = 0
+    for i in range(m):  # right neighbours first, then lower ones, as the pairs are listed
+        if idx[i] % w < w - 1 and local[idx[i] + 1] >= 0:
+            out[k, 0], out[k, 1] = i, local[idx[i] + 1]
+            k += 1
+    for i in range(m):
+        if idx[i] < (h - 1) * w and local[idx[i] + w] >= 0:
+            out[k, 0], out[k, 1] = i, local[idx[i] + w]
+            k += 1
+    for i in range(m):
+        local[idx[i]] = -1
+    return out[:k].copy()
 
 
 def _noise_sigma(res: np.ndarray, pairs: np.ndarray) -> float | None:
@@ -512,7 +525,7 @@ def fit_planes(
     grid = labels.reshape(shape)
     if params.grow_back and normals.organized and planes:
         grid = _grow_back(
-            normals.points.astype(np.float64), normals.valid, grid, planes, params.grow_back_px
+            pts.reshape(normals.points.shape), normals.valid, grid, planes, params.grow_back_px
         )
         grid, planes = _recount(grid, planes, pts, params.min_points)
     reason = "" if planes else "RANSAC found no plane with enough inliers in any region"
@@ -523,12 +536,8 @@ def _recount(
     grid: np.ndarray, planes: list[Plane], pts: np.ndarray, min_points: int
 ) -> tuple[np.ndarray, list[Plane]]:
     """Update counts and centroids after grow-back; drop planes left too small; renumber."""
-    flat = grid.ravel()
-    on = flat >= 0
-    lab, on_pts = flat[on], pts[on]
-    counts = np.bincount(lab, minlength=len(planes))
-    # the centroids' sums, in point order as the mean of each plane's points adds them
-    sums = np.stack([np.bincount(lab, on_pts[:, i], len(planes)) for i in range(3)], axis=1)
+    flat = np.ascontiguousarray(grid).ravel()
+    counts, sums = _label_sums(flat, pts, len(planes))
     kept = [p for p in planes if counts[p.id] >= min_points]
     kept.sort(key=lambda p: -int(counts[p.id]))
     new_id = np.full(len(planes) + 1, -1, dtype=np.int64)
@@ -551,17 +560,69 @@ def _recount(
     return remapped.astype(np.int32), out
 
 
+@njit(cache=True)
+def _label_sums(flat: np.ndarray, pts: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Points (n,) and coordinate sums (n, 3) of each of n labels, summed in point order (as
+    ``np.bincount`` and the mean of each label's points add them)."""
+    counts = np.zeros(n, dtype=np.int64)
+    sums = np.zeros((n, 3))
+    for i in range(flat.shape[0]):
+        v = flat[i]
+        if 0 <= v < n:
+            counts[v] += 1
+            for k in range(3):
+                sums[v, k] += pts[i, k]
+    return counts, sums
+
+
 def _largest_parts(members: np.ndarray, shape: tuple[int, ...], min_points: int) -> np.ndarray:
     """Keep the grid-connected parts of an inlier set that are at least ``min_points`` big."""
-    w = shape[1]
-    r, c = members // w, members % w
-    r0, c0 = int(r.min()), int(c.min())
-    mask = np.zeros((int(r.max()) - r0 + 1, int(c.max()) - c0 + 1), dtype=bool)
-    mask[r - r0, c - c0] = True
-    comp, k = ndimage.label(mask, structure=np.ones((3, 3)))
-    if k <= 1:
+    sizes = _part_sizes(np.ascontiguousarray(members, dtype=np.int64), shape[1])
+    if len(sizes) == 0 or sizes[0] == len(members):  # one part: kept whole, whatever its size
         return members
-    sizes = np.bincount(comp.ravel())
-    sizes[0] = 0
-    keep = sizes >= min_points
-    return members[keep[comp[r - r0, c - c0]]]
+    return members[sizes >= min_points]
+
+
+@njit(cache=True)
+def _part_sizes(members: np.ndarray, w: int) -> np.ndarray:
+    """Size of the 8-connected part of the grid points ``members`` (flat indices, width
+    ``w``) that each of them belongs to."""
+    m = members.shape[0]
+    if m == 0:
+        return np.zeros(0, dtype=np.int64)
+    r0, r1, c0, c1 = members[0] // w, members[0] // w, members[0] % w, members[0] % w
+    for i in range(m):
+        r, c = members[i] // w, members[i] % w
+        r0, r1, c0, c1 = min(r0, r), max(r1, r), min(c0, c), max(c1, c)
+    bh, bw = r1 - r0 + 1, c1 - c0 + 1
+    slot = np.full((bh, bw), -1, dtype=np.int64)  # member index at each pixel of the box
+    for i in range(m):
+        slot[members[i] // w - r0, members[i] % w - c0] = i
+    part = np.full(m, -1, dtype=np.int64)
+    sizes = np.zeros(m, dtype=np.int64)
+    stack = np.empty(m, dtype=np.int64)
+    n_parts = 0
+    for seed in range(m):
+        if part[seed] >= 0:
+            continue
+        part[seed] = n_parts
+        stack[0] = seed
+        top = 1
+        size = 0
+        while top > 0:
+            top -= 1
+            i = stack[top]
+            size += 1
+            a, b = members[i] // w - r0, members[i] % w - c0
+            for da in range(-1, 2):
+                for db in range(-1, 2):
+                    a2, b2 = a + da, b + db
+                    if 0 <= a2 < bh and 0 <= b2 < bw:
+                        j = slot[a2, b2]
+                        if j >= 0 and part[j] < 0:
+                            part[j] = n_parts
+                            stack[top] = j
+                            top += 1
+        sizes[n_parts] = size
+        n_parts += 1
+    return sizes[part]

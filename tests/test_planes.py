@@ -13,6 +13,7 @@ from rbcdd.params import AlignParams, NormalParams, PlaneParams, SegmentParams
 from rbcdd.planes import (
     _best_oriented,
     _grow_back,
+    _largest_parts,
     _neighbour_pairs,
     fit_plane_lsq,
     fit_planes,
@@ -195,3 +196,19 @@ def test_grow_back_is_the_connected_claimable_band() -> None:
         want = _grow_back_with_ndimage(pts64, normals.valid, bare.labels, list(bare.planes), reach)
         np.testing.assert_array_equal(got, want)
         assert (got >= 0).sum() > (bare.labels >= 0).sum()
+
+
+def test_largest_parts_keep_the_big_connected_pieces() -> None:
+    shape = (30, 40)
+    grid = np.zeros(shape, dtype=bool)
+    grid[2:12, 2:22] = True  # 200 points
+    grid[20:22, 30:33] = True  # 6 points, apart
+    grid[12, 22] = True  # touches the big piece at a corner only: 8-connected to it
+    members = np.flatnonzero(grid)
+    kept = _largest_parts(members, shape, 100)
+    want = grid.copy()
+    want[20:22, 30:33] = False
+    np.testing.assert_array_equal(kept, np.flatnonzero(want))
+    small = np.flatnonzero(grid[:, 25:]) // 15 * 40 + 25 + np.flatnonzero(grid[:, 25:]) % 15
+    np.testing.assert_array_equal(_largest_parts(small, shape, 100), small)  # one part: whole
+    assert len(_largest_parts(members, shape, 500)) == 0
