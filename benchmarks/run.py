@@ -4,6 +4,10 @@ Run with ``make bench`` (or ``python -m benchmarks.run [--repeat N] [--stride S]
 repetition runs a fresh :class:`~rbcdd.pipeline.Pipeline`, so no stage is served from the
 cache. The scans are the four real Kinect captures shipped in ``assets/real`` and two
 simulated ones (a closed door at 2.5 m, frontal and at 45°).
+
+The stages' compiled kernels (numba) are compiled on their first call after an install, about
+twenty seconds on the 2-core machine, and loaded from numba's on-disk cache after that. One
+warm-up run, timed and reported but not counted, comes first, and one more per scan.
 """
 
 from __future__ import annotations
@@ -44,7 +48,7 @@ def scans() -> list[tuple[str, Scan]]:
 def measure(scan: Scan, params: Params, repeat: int) -> dict[str, float]:
     """Median milliseconds per stage and in total over ``repeat`` uncached runs."""
     runs: dict[str, list[float]] = {s: [] for s in (*STAGES, "total")}
-    Pipeline(scan).run(params)  # warm caches of numpy, scipy and open3d
+    Pipeline(scan).run(params)  # warm caches of numpy, scipy and open3d, not counted
     for _ in range(repeat):
         t0 = time.perf_counter()
         res = Pipeline(scan).run(params)
@@ -64,10 +68,18 @@ def main(argv: list[str] | None = None) -> int:
     if args.stride is not None:
         params = params.replace("normals.grid_stride", args.stride)
     rows = []
-    for name, scan in scans():
+    all_scans = scans()
+    t0 = time.perf_counter()
+    Pipeline(all_scans[0][1]).run(params)  # compiles or loads the kernels
+    warm_s = time.perf_counter() - t0
+    for name, scan in all_scans:
         assert scan.points.shape == (480, 640, 3)
         rows.append((name, measure(scan, params, args.repeat)))
     head = "| scan | " + " | ".join(STAGES) + " | total |"
+    print(
+        f"warm-up run, not counted (compiles the kernels after an install, else loads them): "
+        f"{warm_s:.2f} s"
+    )
     print(f"median ms over {args.repeat} runs, grid stride {params.normals.grid_stride}")
     print(head)
     print("|" + "---|" * (len(STAGES) + 2))

@@ -357,33 +357,31 @@ def _clipping(
         "missing": missing & ~border,
         "occluded": occluded & ~border & ~missing,
     }
-    per_side: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]] = {}
-    occ_sel: dict[str, np.ndarray] = {}
+    names = list(kinds)
+    along = {"left": 1, "right": 1, "top": 0, "bottom": 0}
+    out: list[tuple[dict[str, bool], dict[str, str], dict[str, float], dict[str, float]]] = [
+        ({}, {}, {}, {}) for _ in range(k)
+    ]
     for side, mask in side_masks.items():
         edge = mask & boundary
         total = np.bincount(lab[edge], minlength=k)
-        counts = {name: np.bincount(lab[edge & f], minlength=k) for name, f in kinds.items()}
-        per_side[side] = (total, counts)
-        occ_sel[side] = np.flatnonzero(edge & kinds["occluded"])
-    along = {"left": 1, "right": 1, "top": 0, "bottom": 0}
-    out = []
-    for i in range(k):
-        clipped: dict[str, bool] = {}
-        reasons: dict[str, str] = {}
-        depth: dict[str, float] = {}
-        length: dict[str, float] = {}
-        for side, (total, counts) in per_side.items():
-            cut = sum(int(c[i]) for c in counts.values())
-            is_clipped = total[i] > 0 and cut / total[i] >= clip_fraction
-            clipped[side] = bool(is_clipped)
-            reasons[side] = max(counts, key=lambda name: int(counts[name][i])) if is_clipped else ""
-            sel = occ_sel[side][lab[occ_sel[side]] == i]
-            if len(sel) >= 3:
+        counts = np.stack([np.bincount(lab[edge & kinds[name]], minlength=k) for name in names])
+        cut = counts.sum(axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            is_clipped = (total > 0) & (cut / total >= clip_fraction)
+        reason = np.argmax(counts, axis=0)  # the first of the most common kinds
+        occ = np.flatnonzero(edge & kinds["occluded"])
+        occ_lab = lab[occ]
+        n_occ = np.bincount(occ_lab, minlength=k)
+        for i, (clipped, reasons, depth, length) in enumerate(out):
+            clipped[side] = bool(is_clipped[i])
+            reasons[side] = names[reason[i]] if is_clipped[i] else ""
+            if n_occ[i] >= 3:
+                sel = occ[occ_lab == i]
                 depth[side] = float(np.nanmedian(occ_depth[sel]))
                 length[side] = float(np.ptp(coords[sel, along[side]]))
             else:
                 depth[side], length[side] = float("nan"), 0.0
-        out.append((clipped, reasons, depth, length))
     return out
 
 

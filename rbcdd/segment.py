@@ -271,17 +271,49 @@ def region_planes(
 
 
 def _otsu(values: np.ndarray) -> float:
-    hist, edges = np.histogram(values, bins=64)
-    mids = (edges[:-1] + edges[1:]) / 2
-    w0 = np.cumsum(hist)
-    w1 = w0[-1] - w0
-    m0 = np.cumsum(hist * mids)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        mu0 = m0 / w0
-        mu1 = (m0[-1] - m0) / w1
-        between = w0 * w1 * (mu0 - mu1) ** 2
-    between = np.nan_to_num(between[:-1], nan=-1.0)
-    return float(edges[int(np.argmax(between)) + 1])
+    """Otsu's threshold of finite ``values`` (M,) on a 64-bin histogram (a bin's upper edge).
+
+    The histogram is ``np.histogram(values, bins=64)``'s, bin for bin; the edges come from
+    numpy, the counting and the class statistics from a compiled pass.
+    """
+    lo, hi = float(values.min()), float(values.max())
+    if lo == hi:  # as np.histogram widens an empty range
+        lo, hi = lo - 0.5, hi + 0.5
+    edges = np.linspace(lo, hi, 65)
+    return float(_otsu_kernel(np.ascontiguousarray(values, dtype=np.float64), edges))
+
+
+@njit(cache=True)
+def _otsu_kernel(values: np.ndarray, edges: np.ndarray) -> float:
+    nb = edges.shape[0] - 1
+    first, last = edges[0], edges[nb]
+    hist = np.zeros(nb, dtype=np.int64)
+    for x in values:
+        if not (first <= x <= last):
+            continue
+        # np.histogram's bin of x: scaled, then corrected within an ulp of an edge
+        k = int((x - first) / (last - first) * nb)
+        if k == nb:
+            k -= 1
+        if x < edges[k]:
+            k -= 1
+        if x >= edges[k + 1] and k != nb - 1:
+            k += 1
+        hist[k] += 1
+    w_total = hist.sum()
+    m_total = 0.0
+    for k in range(nb):
+        m_total += hist[k] * ((edges[k] + edges[k + 1]) / 2)
+    best, best_k = -np.inf, 0
+    w0, m0 = 0, 0.0
+    for k in range(nb - 1):
+        w0 += hist[k]
+        m0 += hist[k] * ((edges[k] + edges[k + 1]) / 2)
+        w1 = w_total - w0
+        between = w0 * w1 * (m0 / w0 - (m_total - m0) / w1) ** 2 if w0 > 0 and w1 > 0 else -1.0
+        if between > best:
+            best, best_k = between, k
+    return edges[best_k + 1]
 
 
 def _split_layers_grid(

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scenes import heading_towards, render, robot_at, wall_with_door
 
 from rbcdd.align import align
@@ -15,6 +17,7 @@ from rbcdd.segment import (
     _components,
     _grid_growth_kernel,
     _grid_touching_pairs,
+    _otsu,
     _passing_edges,
     _region_moments,
     _relabel,
@@ -244,3 +247,30 @@ def test_touching_pairs_reach_across_a_narrow_gap_only() -> None:
     labels[0, 37] = 3  # inside region 2's area, next to it
     np.testing.assert_array_equal(_grid_touching_pairs(labels), [[0, 1], [2, 3]])
     assert _grid_touching_pairs(np.full((5, 5), -1, dtype=np.int32)).shape == (0, 2)
+
+
+def _otsu_with_numpy(values: np.ndarray) -> float:
+    hist, edges = np.histogram(values, bins=64)
+    mids = (edges[:-1] + edges[1:]) / 2
+    w0 = np.cumsum(hist)
+    w1 = w0[-1] - w0
+    m0 = np.cumsum(hist * mids)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        between = w0 * w1 * (m0 / w0 - (m0[-1] - m0) / w1) ** 2
+    return float(edges[int(np.argmax(np.nan_to_num(between[:-1], nan=-1.0))) + 1])
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 400), st.sampled_from([0, 1, 3]))
+def test_otsu_is_numpys_histogram_threshold(seed: int, n: int, decimals: int) -> None:
+    rng = np.random.default_rng(seed)
+    values = np.concatenate([rng.normal(0.0, 0.01, n), rng.normal(0.05, 0.01, n // 2)])
+    if decimals:
+        values = values.round(decimals)  # ties, values on bin edges, a constant array
+    assert _otsu(values) == _otsu_with_numpy(values)
+
+
+def test_otsu_splits_two_layers_between_them() -> None:
+    values = np.concatenate([np.full(100, 0.0), np.full(50, 0.1)])
+    assert 0.0 < _otsu(values) <= 0.1
+    assert _otsu(np.full(5, 2.0)) == _otsu_with_numpy(np.full(5, 2.0))
