@@ -287,9 +287,9 @@ def _edge_flags(normals: NormalsResult, planes: PlanesResult) -> tuple[np.ndarra
             d = np.einsum("ij,ij->i", q, normal[check]) + offset[check]
             hit = check[front]
             depth[hit] = np.fmin(depth[hit], d[front])
-    flags = []
-    for f, fill in ((boundary, False), (border, False), (missing, False), (occluded, False)):
-        full = np.full(len(all_rows), fill)
+    flags = []  # back to every labelled pixel; off the boundary nothing is flagged
+    for f in (boundary, border, missing, occluded):
+        full = np.zeros(len(all_rows), dtype=bool)
         full[on_edge] = f
         flags.append(full)
     full_depth = np.full(len(all_rows), np.nan)
