@@ -12,6 +12,7 @@ from rbcdd.normals import NormalsResult, estimate_normals
 from rbcdd.params import AlignParams, NormalParams, PlaneParams, SegmentParams
 from rbcdd.planes import (
     _best_oriented,
+    _count_inliers,
     _grow_back,
     _largest_parts,
     _neighbour_pairs,
@@ -212,3 +213,10 @@ def test_largest_parts_keep_the_big_connected_pieces() -> None:
     small = np.flatnonzero(grid[:, 25:]) // 15 * 40 + 25 + np.flatnonzero(grid[:, 25:]) % 15
     np.testing.assert_array_equal(_largest_parts(small, shape, 100), small)  # one part: whole
     assert len(_largest_parts(members, shape, 500)) == 0
+
+
+def test_count_inliers_counts_points_strictly_within_the_distance() -> None:
+    sample = np.array([[0.0, 0.0, z] for z in (0.0, 0.004, -0.009, 0.01, 0.5)])
+    normals = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+    offsets = np.array([0.0, 0.5, 0.0])  # z = 0, z = 0.5, x = 0
+    np.testing.assert_array_equal(_count_inliers(sample, normals, offsets, 0.01), [3, 1, 5])
