@@ -14,6 +14,7 @@ from rbcdd.planes import (
     _best_oriented,
     _count_inliers,
     _grow_back,
+    _label_sums,
     _largest_parts,
     _neighbour_pairs,
     fit_plane_lsq,
@@ -220,3 +221,13 @@ def test_count_inliers_counts_points_strictly_within_the_distance() -> None:
     normals = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
     offsets = np.array([0.0, 0.5, 0.0])  # z = 0, z = 0.5, x = 0
     np.testing.assert_array_equal(_count_inliers(sample, normals, offsets, 0.01), [3, 1, 5])
+
+
+def test_label_sums_count_and_add_each_labels_points() -> None:
+    rng = np.random.default_rng(6)
+    pts = rng.normal(size=(300, 3))
+    flat = rng.integers(-1, 5, size=300)  # label 4 is beyond n: ignored, like -1
+    counts, sums = _label_sums(flat, pts, 4)
+    for k in range(4):
+        assert counts[k] == (flat == k).sum()
+        np.testing.assert_array_equal(sums[k] / counts[k], pts[flat == k].mean(axis=0))
