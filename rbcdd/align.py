@@ -14,9 +14,15 @@ Two things the paper assumes away are handled here:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from rbcdd.normals import grid_normals, knn_normals
 from rbcdd.params import AlignParams
@@ -75,6 +81,48 @@ def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     k = v / s
     kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
     return np.eye(3) + s * kx + (1.0 - c) * (kx @ kx)
+
+
+def _fma32_typing(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
+    """``a * b + c`` in single precision with one rounding (LLVM's ``fma``), for kernels.
+
+    It is the operation a single-precision BLAS product accumulates with, so a kernel that
+    uses it computes that product's values exactly.
+    """
+    sig = types.float32(types.float32, types.float32, types.float32)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        f32 = ir.FloatType()
+        fn = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(f32, [f32, f32, f32]), "llvm.fma.f32"
+        )
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+_fma32: Callable[..., Any] = intrinsic(_fma32_typing)
+
+
+@njit(cache=True)
+def _rotate_kernel(flat: np.ndarray, R: np.ndarray) -> np.ndarray:
+    out = np.empty((flat.shape[0], 3), dtype=np.float32)
+    for i in range(flat.shape[0]):
+        x, y, z = flat[i, 0], flat[i, 1], flat[i, 2]
+        for k in range(3):
+            out[i, k] = _fma32(z, R[k, 2], _fma32(y, R[k, 1], x * R[k, 0]))
+    return out
+
+
+def rotate_points(points: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """``R @ p`` for every point of an (..., 3) float32 cloud, as float32 of the same shape.
+
+    The single-precision product ``points @ R.T.astype(np.float32)`` computes, value for
+    value, in one pass: handing a 640 x 480 scan to a multithreaded BLAS costs more in thread
+    start-up and contention than the arithmetic. NaN points stay NaN.
+    """
+    flat = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 3)
+    return _rotate_kernel(flat, np.ascontiguousarray(R, dtype=np.float32)).reshape(points.shape)
 
 
 def coarse_normals(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -301,9 +349,7 @@ def align(
                 notes.append("heading not refined: no wall within max_refine_deg")
     psi = (psi + 180.0) % 360.0 - 180.0
     R = rot_z(psi) @ R_level
-    aligned = (
-        (points.reshape(-1, 3) @ R.T.astype(np.float32)).reshape(points.shape).astype(np.float32)
-    )
+    aligned = rotate_points(points, R)
     return AlignResult(
         aligned, R, float(psi), source, given, float(refinement), float(tilt), tuple(notes)
     )

@@ -20,11 +20,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from scipy.spatial import ConvexHull, QhullError
 
 from rbcdd.normals import NormalsResult
 from rbcdd.params import ExtentParams
-from rbcdd.planes import Plane, PlanesResult
+from rbcdd.planes import Plane, PlanesResult, group_by_label
 
 SIDES = ("left", "right", "top", "bottom")
 _OCCLUSION_JUMP_PX = 4.0  # range jump, in pixel spacings, that an occluding edge makes
@@ -97,22 +98,96 @@ class ExtentsResult:
     reason: str = ""
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of two 3-vectors, the same products and differences without its overhead."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def plane_frame(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """In-plane (width, height) unit directions: width horizontal (+y for a wall facing us)."""
-    u = np.cross(normal, _Z)
+    u = _cross(normal, _Z)
     if np.linalg.norm(u) < 1e-6:  # a horizontal plane: width along y, "height" along x
         u = np.array([0.0, 1.0, 0.0]) - normal * normal[1]
     u /= np.linalg.norm(u)
-    v = np.cross(u, normal)
+    v = _cross(u, normal)
     if v[2] < 0 or (abs(v[2]) < 1e-9 and v[0] < 0):
         v = -v
     return u, v / np.linalg.norm(v)
 
 
+def hull_candidates(xy: np.ndarray) -> np.ndarray:
+    """(M,) bool: the 2D points that may be vertices of the convex hull of ``xy`` (M, 2).
+
+    Akl and Toussaint's filter: the points extreme along x, y, x + y and x - y span a convex
+    polygon, and no point strictly inside it is a hull vertex. On a plane's many inliers it
+    leaves a few percent of them, so qhull does a fraction of the work for the same hull.
+    """
+    if len(xy) < 16:
+        return np.ones(len(xy), dtype=bool)
+    return _hull_candidates_kernel(np.ascontiguousarray(xy, dtype=np.float64))
+
+
+@njit(cache=True)
+def _hull_candidates_kernel(xy: np.ndarray) -> np.ndarray:
+    m = xy.shape[0]
+    # extremes in counter-clockwise order of their outward directions, from -x round to -x+y:
+    # min x, min x+y, min y, max x-y, max x, max x+y, max y, min x-y (first index on ties)
+    ext = np.zeros(8, dtype=np.int64)
+    best = np.full(8, np.inf)
+    for i in range(m):
+        x, y = xy[i, 0], xy[i, 1]
+        if x < best[0]:
+            best[0], ext[0] = x, i
+        if x + y < best[1]:
+            best[1], ext[1] = x + y, i
+        if y < best[2]:
+            best[2], ext[2] = y, i
+        if y - x < best[3]:
+            best[3], ext[3] = y - x, i
+        if -x < best[4]:
+            best[4], ext[4] = -x, i
+        if -x - y < best[5]:
+            best[5], ext[5] = -x - y, i
+        if -y < best[6]:
+            best[6], ext[6] = -y, i
+        if x - y < best[7]:
+            best[7], ext[7] = x - y, i
+    px = np.empty(8)
+    py = np.empty(8)
+    n = 0
+    for k in range(8):
+        qx, qy = xy[ext[k], 0], xy[ext[k], 1]
+        if n == 0 or qx != px[n - 1] or qy != py[n - 1]:
+            px[n], py[n] = qx, qy
+            n += 1
+    if n > 1 and px[n - 1] == px[0] and py[n - 1] == py[0]:
+        n -= 1
+    keep = np.ones(m, dtype=np.bool_)
+    if n < 3:
+        return keep
+    ex = np.empty(n)
+    ey = np.empty(n)
+    for k in range(n):
+        ex[k] = px[(k + 1) % n] - px[k]
+        ey[k] = py[(k + 1) % n] - py[k]
+    for i in range(m):
+        x, y = xy[i, 0], xy[i, 1]
+        inside = True
+        for k in range(n):
+            if not ex[k] * (y - py[k]) - ey[k] * (x - px[k]) > 0:
+                inside = False
+                break
+        keep[i] = not inside
+    return keep
+
+
 def min_area_rect(xy: np.ndarray) -> tuple[float, np.ndarray]:
     """Angle (rad) of the minimum-area enclosing rectangle of 2D points, and its hull (k, 2)."""
     try:
-        hull = xy[ConvexHull(xy).vertices]
+        cand = xy[hull_candidates(xy)]
+        hull = cand[ConvexHull(cand).vertices]
     except (QhullError, ValueError):
         return 0.0, xy
     edges = np.diff(np.vstack([hull, hull[:1]]), axis=0)
@@ -130,8 +205,8 @@ def min_area_rect(xy: np.ndarray) -> tuple[float, np.ndarray]:
 
 
 def _box_from_axes(pts: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    coords = pts @ axes
-    lo, hi = coords.min(axis=0), coords.max(axis=0)
+    coords = axes.T @ pts.T  # (3, M): reducing (M, 3) along its first axis is far slower
+    lo, hi = coords.min(axis=1), coords.max(axis=1)
     return axes @ ((lo + hi) / 2), hi - lo
 
 
@@ -174,7 +249,10 @@ def _edge_flags(normals: NormalsResult, planes: PlanesResult) -> tuple[np.ndarra
     """
     labels = planes.labels
     h, w = labels.shape
-    rows, cols = np.nonzero(labels >= 0)
+    all_rows, all_cols = np.nonzero(labels >= 0)
+    # every flag below needs a neighbour off the pixel's plane: classify the boundary only
+    on_edge = _boundary(labels)[all_rows, all_cols]
+    rows, cols = all_rows[on_edge], all_cols[on_edge]
     lab = labels[rows, cols]
     normal = np.stack([p.normal for p in planes.planes])[lab]
     offset = np.array([p.offset for p in planes.planes])[lab]
@@ -219,7 +297,27 @@ def _edge_flags(normals: NormalsResult, planes: PlanesResult) -> tuple[np.ndarra
     occluded |= shadow
     missing &= ~shadow
     depth = np.fmin(depth, shadow_depth)
-    return rows, cols, boundary, border, missing, occluded, depth
+    flags = []  # back to every labelled pixel; off the boundary nothing is flagged
+    for f in (boundary, border, missing, occluded):
+        full = np.zeros(len(all_rows), dtype=bool)
+        full[on_edge] = f
+        flags.append(full)
+    full_depth = np.full(len(all_rows), np.nan)
+    full_depth[on_edge] = depth
+    return all_rows, all_cols, *flags, full_depth
+
+
+def _boundary(labels: np.ndarray) -> np.ndarray:
+    """(h, w) bool: pixels with an 8-neighbour outside the image or of another label."""
+    h, w = labels.shape
+    padded = np.full((h + 2, w + 2), np.iinfo(labels.dtype).min, dtype=labels.dtype)
+    padded[1:-1, 1:-1] = labels
+    out = np.zeros((h, w), dtype=bool)
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            if dr or dc:
+                out |= padded[1 + dr : h + 1 + dr, 1 + dc : w + 1 + dc] != labels
+    return out
 
 
 def _shadow_occluders(
@@ -301,11 +399,22 @@ def _clipping(
     axes = np.stack([b[1] for b in boxes])
     halves = np.stack([b[2] for b in boxes]) / 2
     p = normals.points[rows, cols].astype(np.float64)
-    coords = np.einsum("ni,nij->nj", p - centers[lab], axes[lab])
-    rng = np.linalg.norm(p, axis=1)
+    rng = np.sqrt(np.einsum("ij,ij->i", p, p))
     angle = normals.pixel_angle if np.isfinite(normals.pixel_angle) else 0.004
     counts_all = np.bincount(lab, minlength=k)
     mean_rng = np.bincount(lab, rng, minlength=k) / np.maximum(counts_all, 1)
+    # only boundary pixels count below: keep just those
+    on = np.flatnonzero(boundary)
+    lab, p, border, missing, occluded, occ_depth = (
+        lab[on],
+        p[on],
+        border[on],
+        missing[on],
+        occluded[on],
+        occ_depth[on],
+    )
+    boundary = np.ones(len(on), dtype=bool)
+    coords = np.einsum("ni,nij->nj", p - centers[lab], axes[lab])
     band = np.maximum(3.0 * mean_rng * angle, 0.03)[lab]
     hl = halves[lab]
     side_masks = {
@@ -319,33 +428,31 @@ def _clipping(
         "missing": missing & ~border,
         "occluded": occluded & ~border & ~missing,
     }
-    per_side: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]] = {}
-    occ_sel: dict[str, np.ndarray] = {}
+    names = list(kinds)
+    along = {"left": 1, "right": 1, "top": 0, "bottom": 0}
+    out: list[tuple[dict[str, bool], dict[str, str], dict[str, float], dict[str, float]]] = [
+        ({}, {}, {}, {}) for _ in range(k)
+    ]
     for side, mask in side_masks.items():
         edge = mask & boundary
         total = np.bincount(lab[edge], minlength=k)
-        counts = {name: np.bincount(lab[edge & f], minlength=k) for name, f in kinds.items()}
-        per_side[side] = (total, counts)
-        occ_sel[side] = np.flatnonzero(edge & kinds["occluded"])
-    along = {"left": 1, "right": 1, "top": 0, "bottom": 0}
-    out = []
-    for i in range(k):
-        clipped: dict[str, bool] = {}
-        reasons: dict[str, str] = {}
-        depth: dict[str, float] = {}
-        length: dict[str, float] = {}
-        for side, (total, counts) in per_side.items():
-            cut = sum(int(c[i]) for c in counts.values())
-            is_clipped = total[i] > 0 and cut / total[i] >= clip_fraction
-            clipped[side] = bool(is_clipped)
-            reasons[side] = max(counts, key=lambda name: int(counts[name][i])) if is_clipped else ""
-            sel = occ_sel[side][lab[occ_sel[side]] == i]
-            if len(sel) >= 3:
+        counts = np.stack([np.bincount(lab[edge & kinds[name]], minlength=k) for name in names])
+        cut = counts.sum(axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            is_clipped = (total > 0) & (cut / total >= clip_fraction)
+        reason = np.argmax(counts, axis=0)  # the first of the most common kinds
+        occ = np.flatnonzero(edge & kinds["occluded"])
+        occ_lab = lab[occ]
+        n_occ = np.bincount(occ_lab, minlength=k)
+        for i, (clipped, reasons, depth, length) in enumerate(out):
+            clipped[side] = bool(is_clipped[i])
+            reasons[side] = names[reason[i]] if is_clipped[i] else ""
+            if n_occ[i] >= 3:
+                sel = occ[occ_lab == i]
                 depth[side] = float(np.nanmedian(occ_depth[sel]))
                 length[side] = float(np.ptp(coords[sel, along[side]]))
             else:
                 depth[side], length[side] = float("nan"), 0.0
-        out.append((clipped, reasons, depth, length))
     return out
 
 
@@ -360,25 +467,47 @@ def _fill(
     if len(pts) == 0 or size[0] <= 0 or size[1] <= 0:
         return 0.0
     if pixel_angle is not None:
-        spacing = float(np.median(np.linalg.norm(pts, axis=1))) * pixel_angle
+        spacing = float(np.median(np.sqrt(np.einsum("ij,ij->i", pts, pts)))) * pixel_angle
     else:
         spacing = float(np.sqrt(size[0] * size[1] / len(pts)))
     cell = max(2.5 * spacing, 1e-3)
     ab = (pts - center) @ axes[:, :2] + size[:2] / 2
     nx = max(1, int(np.ceil(size[0] / cell)))
     ny = max(1, int(np.ceil(size[1] / cell)))
-    ix = np.clip((ab[:, 0] / cell).astype(np.int64), 0, nx - 1)
-    iy = np.clip((ab[:, 1] / cell).astype(np.int64), 0, ny - 1)
-    occupied = np.zeros((ny, nx), dtype=bool)
-    occupied[iy, ix] = True
-    fill = float(occupied.mean())
+    return _fill_kernel(ab, cell, nx, ny)
+
+
+@njit(cache=True)
+def _fill_kernel(ab: np.ndarray, cell: float, nx: int, ny: int) -> float:
+    """:func:`_fill` from the points' face coordinates ``ab`` (M, 2), metres from a corner."""
+    occupied = np.zeros((ny, nx), dtype=np.bool_)
+    for i in range(ab.shape[0]):
+        ix = min(max(int(ab[i, 0] / cell), 0), nx - 1)
+        iy = min(max(int(ab[i, 1] / cell), 0), ny - 1)
+        occupied[iy, ix] = True
     # a surface cut across its whole width (shelf boards before a wall) is not one surface:
     # rows between the first and last that hold (almost) no points make the fill 0
-    rows = occupied.mean(axis=1) >= 0.1
-    first, last = int(np.argmax(rows)), ny - 1 - int(np.argmax(rows[::-1]))
-    if ny >= 4 and not rows[first : last + 1].all():
+    total = 0
+    first, last = -1, -1
+    for r in range(ny):
+        count = 0
+        for c in range(nx):
+            count += occupied[r, c]
+        total += count
+        if count / nx >= 0.1:
+            if first < 0:
+                first = r
+            last = r
+    if ny >= 4 and first >= 0:
+        for r in range(first, last + 1):
+            count = 0
+            for c in range(nx):
+                count += occupied[r, c]
+            if not count / nx >= 0.1:
+                return 0.0
+    if ny >= 4 and first < 0:
         return 0.0
-    return fill
+    return total / (nx * ny)
 
 
 def measure_extents(
@@ -395,16 +524,14 @@ def measure_extents(
     if not planes.planes:
         return ExtentsResult((), params.method, planes.reason or "no planes")
     pts = normals.points.reshape(-1, 3).astype(np.float64)
-    flat = planes.labels.ravel()
-    order = np.argsort(flat, kind="stable")
-    bounds = np.searchsorted(flat[order], np.arange(len(planes.planes) + 1))
+    order, bounds = group_by_label(planes.labels, len(planes.planes))
     boxes = []
     fills = []
     angle = normals.pixel_angle if np.isfinite(normals.pixel_angle) else None
     for p in planes.planes:
-        idx = order[bounds[p.id] : bounds[p.id + 1]]
-        boxes.append(box_of(pts[idx], p, params.method))
-        fills.append(_fill(pts[idx], *boxes[-1], angle))
+        on = pts[order[bounds[p.id] : bounds[p.id + 1]]]
+        boxes.append(box_of(on, p, params.method))
+        fills.append(_fill(on, *boxes[-1], angle))
     if normals.organized:
         clips = _clipping(normals, planes, boxes, params.clip_fraction)
     else:

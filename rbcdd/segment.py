@@ -26,6 +26,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
@@ -33,7 +34,6 @@ from scipy.sparse.csgraph import connected_components
 from rbcdd.normals import NormalsResult, smallest_eigvecs
 from rbcdd.params import SegmentParams
 
-_GRID_OFFSETS = ((0, 1), (1, 0))  # 4-connected, as organized-cloud segmenters grow
 _MERGE_REACH_PX = 6
 _FACING_TOL_M = 0.005  # added to the projected edge tolerance of a facing layer
 _FACING_PROMINENCE = 1.5  # a layer's points within t/2 of its x, per shoulder point t/2-1.5t off
@@ -72,21 +72,6 @@ def edge_tolerance(rng: np.ndarray, params: SegmentParams) -> np.ndarray:
     return params.edge_base_m + params.edge_quad * rng * rng
 
 
-def _grid_pairs(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """Flat index pairs of grid neighbours (each pair once)."""
-    h, w = shape
-    idx = np.arange(h * w).reshape(h, w)
-    a_parts, b_parts = [], []
-    for dr, dc in _GRID_OFFSETS:
-        if dc >= 0:
-            a, b = idx[: h - dr, : w - dc], idx[dr:, dc:]
-        else:
-            a, b = idx[: h - dr, -dc:], idx[dr:, : w + dc]
-        a_parts.append(a.ravel())
-        b_parts.append(b.ravel())
-    return np.concatenate(a_parts), np.concatenate(b_parts)
-
-
 def _passing_edges(
     pts: np.ndarray,
     nrm: np.ndarray,
@@ -122,36 +107,169 @@ def _components(
     return labels
 
 
+@njit(cache=True)
+def _find(parent: np.ndarray, i: int) -> int:
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+@njit(cache=True)
+def _grid_growth_kernel(
+    pts: np.ndarray,
+    nrm: np.ndarray,
+    valid: np.ndarray,
+    seedable: np.ndarray,
+    cos_th: float,
+    edge_base_m: float,
+    edge_quad: float,
+) -> np.ndarray:
+    """:func:`_passing_edges` and :func:`_components` over the 4-connected grid (as
+    organized-cloud segmenters grow), in one pass.
+
+    Edges are visited as the edge list of every right neighbour, then every lower one, row by
+    row, would list them, so a point that may not grow joins the same seed's region as
+    :func:`_components` makes it: the last one over a passing edge from the smaller index,
+    else the last from the larger. Components are numbered in the order of their smallest
+    point index, as scipy's are.
+    """
+    h, w = valid.shape
+    n = h * w
+    parent = np.arange(n)
+    from_lower = np.full(n, -1)
+    from_upper = np.full(n, -1)
+    for dr, dc in ((0, 1), (1, 0)):
+        for i in range(h - dr):
+            for j in range(w - dc):
+                i2, j2 = i + dr, j + dc
+                if not (valid[i, j] and valid[i2, j2]):
+                    continue
+                ax, ay, az = nrm[i, j, 0], nrm[i, j, 1], nrm[i, j, 2]
+                bx, by, bz = nrm[i2, j2, 0], nrm[i2, j2, 1], nrm[i2, j2, 2]
+                if not ax * bx + ay * by + az * bz > cos_th:
+                    continue
+                px, py, pz = pts[i, j, 0], pts[i, j, 1], pts[i, j, 2]
+                dx, dy, dz = pts[i2, j2, 0] - px, pts[i2, j2, 1] - py, pts[i2, j2, 2] - pz
+                rng = math.sqrt(px * px + py * py + pz * pz)
+                tol = edge_base_m + edge_quad * rng * rng
+                if not (
+                    abs(ax * dx + ay * dy + az * dz) < tol
+                    and abs(bx * dx + by * dy + bz * dz) < tol
+                ):
+                    continue
+                a, b = i * w + j, i2 * w + j2
+                seed_a, seed_b = seedable[i, j], seedable[i2, j2]
+                if seed_a and seed_b:
+                    ra, rb = _find(parent, a), _find(parent, b)
+                    if ra != rb:
+                        parent[max(ra, rb)] = min(ra, rb)
+                elif seed_a:
+                    from_lower[b] = a
+                elif seed_b:
+                    from_upper[a] = b
+    labels = np.full(n, -1)
+    comp_id = np.full(n, -1)
+    count = 0
+    for i in range(n):
+        if valid.flat[i] and seedable.flat[i]:
+            r = _find(parent, i)
+            if comp_id[r] < 0:
+                comp_id[r] = count
+                count += 1
+            labels[i] = comp_id[r]
+    for y in range(n):
+        if from_lower[y] >= 0:
+            labels[y] = labels[from_lower[y]]
+    for y in range(n):
+        if labels[y] < 0 and from_upper[y] >= 0:
+            labels[y] = labels[from_upper[y]]
+    return labels.reshape(h, w)
+
+
 def _relabel(labels: np.ndarray, min_size: int) -> tuple[np.ndarray, np.ndarray]:
     """Drop regions below ``min_size``; renumber the rest 0.. by decreasing size."""
-    flat = labels.ravel()
-    pos = flat >= 0
-    if not pos.any():
+    flat = np.ascontiguousarray(labels).ravel()
+    counts = _label_counts(flat)
+    if not counts.any():
         return np.full(labels.shape, -1, dtype=np.int32), np.zeros(0, dtype=np.int64)
-    counts = np.bincount(flat[pos])
     kept = np.flatnonzero(counts >= min_size)
     order = kept[np.argsort(-counts[kept], kind="stable")]
     new_id = np.full(len(counts), -1, dtype=np.int64)
     new_id[order] = np.arange(len(order))
-    out = np.where(pos, new_id[np.maximum(flat, 0)], -1).astype(np.int32)
-    return out.reshape(labels.shape), counts[order]
+    return _map_labels(flat, new_id).reshape(labels.shape), counts[order]
+
+
+@njit(cache=True)
+def _label_counts(flat: np.ndarray) -> np.ndarray:
+    """``np.bincount`` of the labels >= 0 (empty when there are none)."""
+    top = -1
+    for v in flat:
+        top = max(top, v)
+    counts = np.zeros(top + 1, dtype=np.int64)
+    for v in flat:
+        if v >= 0:
+            counts[v] += 1
+    return counts
+
+
+@njit(cache=True)
+def _map_labels(flat: np.ndarray, new_id: np.ndarray) -> np.ndarray:
+    """int32 ``new_id[label]`` for labels >= 0, -1 elsewhere."""
+    out = np.empty(flat.shape[0], dtype=np.int32)
+    for i in range(flat.shape[0]):
+        out[i] = new_id[flat[i]] if flat[i] >= 0 else -1
+    return out
+
+
+@njit(cache=True)
+def _region_moments(pts: np.ndarray, labels: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mean (n, 3) and covariance (n, 3, 3) of the points of each of n regions.
+
+    Sums run in point order, as ``np.bincount`` adds its weights; a region without points
+    gets zeros. Points labelled -1 (or n and above) are ignored.
+    """
+    cnt = np.zeros(n)
+    mean = np.zeros((n, 3))
+    for i in range(labels.shape[0]):
+        r = labels[i]
+        if 0 <= r < n:
+            cnt[r] += 1.0
+            for k in range(3):
+                mean[r, k] += np.float64(pts[i, k])
+    for r in range(n):
+        c = max(cnt[r], 1.0)
+        cnt[r] = c
+        for k in range(3):
+            mean[r, k] /= c
+    cov = np.zeros((n, 3, 3))
+    for i in range(labels.shape[0]):
+        r = labels[i]
+        if 0 <= r < n:
+            dx = np.float64(pts[i, 0]) - mean[r, 0]
+            dy = np.float64(pts[i, 1]) - mean[r, 1]
+            dz = np.float64(pts[i, 2]) - mean[r, 2]
+            cov[r, 0, 0] += dx * dx
+            cov[r, 0, 1] += dx * dy
+            cov[r, 0, 2] += dx * dz
+            cov[r, 1, 1] += dy * dy
+            cov[r, 1, 2] += dy * dz
+            cov[r, 2, 2] += dz * dz
+    for r in range(n):
+        for a in range(3):
+            for b in range(a, 3):
+                cov[r, a, b] /= cnt[r]
+                cov[r, b, a] = cov[r, a, b]
+    return mean, cov
 
 
 def region_planes(
     pts: np.ndarray, labels: np.ndarray, n: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """PCA plane of each region: ``(normals (n, 3), centroids (n, 3), rms (n,))``."""
-    sel = labels >= 0
-    lab = labels[sel]
-    p = pts[sel].astype(np.float64)
-    cnt = np.bincount(lab, minlength=n).astype(np.float64)
-    cnt = np.maximum(cnt, 1.0)
-    mean = np.stack([np.bincount(lab, p[:, i], n) for i in range(3)], axis=1) / cnt[:, None]
-    d = p - mean[lab]
-    cov = np.empty((n, 3, 3))
-    for i in range(3):
-        for j in range(i, 3):
-            cov[:, i, j] = cov[:, j, i] = np.bincount(lab, d[:, i] * d[:, j], n) / cnt
+    mean, cov = _region_moments(
+        np.ascontiguousarray(pts.reshape(-1, 3)), np.ascontiguousarray(labels.ravel()), n
+    )
     evals, normals = smallest_eigvecs(cov)
     flip = np.einsum("ij,ij->i", normals, mean) > 0
     normals[flip] *= -1
@@ -159,17 +277,49 @@ def region_planes(
 
 
 def _otsu(values: np.ndarray) -> float:
-    hist, edges = np.histogram(values, bins=64)
-    mids = (edges[:-1] + edges[1:]) / 2
-    w0 = np.cumsum(hist)
-    w1 = w0[-1] - w0
-    m0 = np.cumsum(hist * mids)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        mu0 = m0 / w0
-        mu1 = (m0[-1] - m0) / w1
-        between = w0 * w1 * (mu0 - mu1) ** 2
-    between = np.nan_to_num(between[:-1], nan=-1.0)
-    return float(edges[int(np.argmax(between)) + 1])
+    """Otsu's threshold of finite ``values`` (M,) on a 64-bin histogram (a bin's upper edge).
+
+    The histogram is ``np.histogram(values, bins=64)``'s, bin for bin; the edges come from
+    numpy, the counting and the class statistics from a compiled pass.
+    """
+    lo, hi = float(values.min()), float(values.max())
+    if lo == hi:  # as np.histogram widens an empty range
+        lo, hi = lo - 0.5, hi + 0.5
+    edges = np.linspace(lo, hi, 65)
+    return float(_otsu_kernel(np.ascontiguousarray(values, dtype=np.float64), edges))
+
+
+@njit(cache=True)
+def _otsu_kernel(values: np.ndarray, edges: np.ndarray) -> float:
+    nb = edges.shape[0] - 1
+    first, last = edges[0], edges[nb]
+    hist = np.zeros(nb, dtype=np.int64)
+    for x in values:
+        if not (first <= x <= last):
+            continue
+        # np.histogram's bin of x: scaled, then corrected within an ulp of an edge
+        k = int((x - first) / (last - first) * nb)
+        if k == nb:
+            k -= 1
+        if x < edges[k]:
+            k -= 1
+        if x >= edges[k + 1] and k != nb - 1:
+            k += 1
+        hist[k] += 1
+    w_total = hist.sum()
+    m_total = 0.0
+    for k in range(nb):
+        m_total += hist[k] * ((edges[k] + edges[k + 1]) / 2)
+    best, best_k = -np.inf, 0
+    w0, m0 = 0, 0.0
+    for k in range(nb - 1):
+        w0 += hist[k]
+        m0 += hist[k] * ((edges[k] + edges[k + 1]) / 2)
+        w1 = w_total - w0
+        between = w0 * w1 * (m0 / w0 - (m_total - m0) / w1) ** 2 if w0 > 0 and w1 > 0 else -1.0
+        if between > best:
+            best, best_k = between, k
+    return edges[best_k + 1]
 
 
 def _facing_layers_grid(
@@ -361,13 +511,45 @@ def _merge(
 def _grid_touching_pairs(labels: np.ndarray) -> np.ndarray:
     """Pairs of region ids that touch, across a band of unsegmented pixels up to a few wide."""
     dist, (ii, jj) = ndimage.distance_transform_edt(labels < 0, return_indices=True)
-    near = np.where(dist <= _MERGE_REACH_PX, labels[ii, jj], -1)
-    pairs = []
-    for x, y in ((near[:, :-1], near[:, 1:]), (near[:-1, :], near[1:, :])):
-        diff = (x != y) & (x >= 0) & (y >= 0)
-        pairs.append(np.stack([np.minimum(x[diff], y[diff]), np.maximum(x[diff], y[diff])], axis=1))
-    allp = np.concatenate(pairs)
-    return np.unique(allp, axis=0) if len(allp) else allp.reshape(0, 2)
+    pairs = _touching_kernel(np.ascontiguousarray(labels), dist, ii, jj, float(_MERGE_REACH_PX))
+    return pairs.astype(labels.dtype)
+
+
+@njit(cache=True)
+def _touching_kernel(
+    labels: np.ndarray, dist: np.ndarray, ii: np.ndarray, jj: np.ndarray, reach: float
+) -> np.ndarray:
+    """Sorted unique (P, 2) pairs ``a < b`` of labels that meet between 4-neighbours once each
+    unlabelled pixel within ``reach`` takes its nearest labelled pixel's label."""
+    h, w = labels.shape
+    near = np.full((h, w), -1, dtype=np.int64)
+    top = -1
+    for i in range(h):
+        for j in range(w):
+            if dist[i, j] <= reach:
+                near[i, j] = labels[ii[i, j], jj[i, j]]
+                top = max(top, near[i, j])
+    touch = np.zeros((top + 1, top + 1), dtype=np.bool_)
+    count = 0
+    for i in range(h):
+        for j in range(w):
+            x = near[i, j]
+            if x < 0:
+                continue
+            for y in (near[i, j + 1] if j + 1 < w else -1, near[i + 1, j] if i + 1 < h else -1):
+                if y >= 0 and y != x:
+                    a, b = min(x, y), max(x, y)
+                    if not touch[a, b]:
+                        touch[a, b] = True
+                        count += 1
+    out = np.empty((count, 2), dtype=np.int64)
+    k = 0
+    for a in range(top + 1):
+        for b in range(a + 1, top + 1):
+            if touch[a, b]:
+                out[k, 0], out[k, 1] = a, b
+                k += 1
+    return out
 
 
 def classic_region_growing(
@@ -420,7 +602,7 @@ def segment_planes(normals: NormalsResult, params: SegmentParams) -> SegmentResu
             np.full(valid.shape, -1, np.int32), 0, np.zeros(0, int), params.mode, "no valid points"
         )
     pts = normals.points.reshape(-1, 3).astype(np.float64)
-    nrm = np.nan_to_num(normals.normals.reshape(-1, 3).astype(np.float64))
+    nrm = np.nan_to_num(normals.normals.reshape(-1, 3).astype(np.float64), copy=False)
     curv = np.nan_to_num(normals.curvature.reshape(-1), nan=1.0)
     node_ok = valid.reshape(-1)
     n = len(pts)
@@ -436,13 +618,21 @@ def segment_planes(normals: NormalsResult, params: SegmentParams) -> SegmentResu
         labels = np.full(n, -1, dtype=np.int64)
         labels[idx] = lab
         a = b = np.zeros(0, dtype=np.int64)
+    elif normals.organized:
+        a = b = np.zeros(0, dtype=np.int64)
+        labels = _grid_growth_kernel(
+            pts.reshape(*valid.shape, 3),
+            nrm.reshape(*valid.shape, 3),
+            valid,
+            (curv <= params.curvature).reshape(valid.shape),
+            math.cos(math.radians(params.smoothness_deg)),
+            params.edge_base_m,
+            params.edge_quad,
+        )
     else:
-        if normals.organized:
-            a, b = _grid_pairs(valid.shape)
-        else:
-            nb = np.asarray(normals.neighbors)
-            a = np.repeat(np.arange(n), nb.shape[1] - 1)
-            b = nb[:, 1:].ravel()
+        nb = np.asarray(normals.neighbors)
+        a = np.repeat(np.arange(n), nb.shape[1] - 1)
+        b = nb[:, 1:].ravel()
         keep = node_ok[a] & node_ok[b]
         a, b = a[keep], b[keep]
         ok = _passing_edges(pts, nrm, a, b, params, tangent=True)
@@ -453,7 +643,10 @@ def segment_planes(normals: NormalsResult, params: SegmentParams) -> SegmentResu
     if params.mode == "fast" and normals.organized:
         if params.split_layers:
             labels, n_split = _split_layers_grid(
-                normals.points.astype(np.float64), np.nan_to_num(normals.normals), labels, params
+                pts.reshape(normals.points.shape),
+                nrm.reshape(normals.normals.shape).astype(normals.normals.dtype),  # NaN as 0
+                labels,
+                params,
             )
             labels, _ = _relabel(labels, params.min_region_size)
         if params.merge_coplanar:

@@ -2,14 +2,29 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scenes import heading_towards, render, robot_at, wall_with_door
 
 from rbcdd.align import align
 from rbcdd.normals import NormalsResult, estimate_normals
 from rbcdd.params import AlignParams, NormalParams, SegmentParams
-from rbcdd.segment import classic_region_growing, region_planes, segment_planes
+from rbcdd.segment import (
+    _components,
+    _grid_growth_kernel,
+    _grid_touching_pairs,
+    _otsu,
+    _passing_edges,
+    _region_moments,
+    _relabel,
+    classic_region_growing,
+    region_planes,
+    segment_planes,
+)
 
 
 def _normals(
@@ -216,3 +231,103 @@ def test_facing_layers_leave_frontal_left_overs_and_labelled_points_alone() -> N
     out, added = _facing_layers_grid(pts, labels, np.ones(pts.shape[:2], bool), SegmentParams())
     assert added == 0
     np.testing.assert_array_equal(out, labels)
+
+
+def _grid_edge_list(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Flat index pairs of 4-neighbours: every right neighbour, then every lower one."""
+    h, w = shape
+    idx = np.arange(h * w).reshape(h, w)
+    a = np.concatenate([idx[:, :-1].ravel(), idx[:-1, :].ravel()])
+    b = np.concatenate([idx[:, 1:].ravel(), idx[1:, :].ravel()])
+    return a, b
+
+
+@pytest.mark.parametrize("curvature", [1.0, 0.002])
+def test_grid_growth_is_the_components_of_the_passing_edge_list(curvature: float) -> None:
+    normals = _normals(60.0, 2.5, noise=0.004)
+    params = SegmentParams(curvature=curvature)
+    valid = normals.valid
+    pts = normals.points.reshape(-1, 3).astype(np.float64)
+    nrm = np.nan_to_num(normals.normals.reshape(-1, 3).astype(np.float64))
+    curv = np.nan_to_num(normals.curvature.reshape(-1), nan=1.0)
+    seedable = curv <= params.curvature
+    a, b = _grid_edge_list(valid.shape)
+    keep = valid.ravel()[a] & valid.ravel()[b]
+    a, b = a[keep], b[keep]
+    ok = _passing_edges(pts, nrm, a, b, params, tangent=True)
+    want = _components(len(pts), a[ok], b[ok], valid.ravel(), seedable).reshape(valid.shape)
+    got = _grid_growth_kernel(
+        pts.reshape(*valid.shape, 3),
+        nrm.reshape(*valid.shape, 3),
+        valid,
+        seedable.reshape(valid.shape),
+        math.cos(math.radians(params.smoothness_deg)),
+        params.edge_base_m,
+        params.edge_quad,
+    )
+    if curvature < 1.0:
+        assert 0 < (~seedable & valid.ravel()).sum() < valid.sum()  # both kinds of points
+    # the same regions, numbered alike once renumbered by size
+    np.testing.assert_array_equal(_relabel(got, 1)[0], _relabel(want, 1)[0])
+    np.testing.assert_array_equal(got >= 0, want >= 0)
+
+
+def test_region_moments_are_each_regions_mean_and_covariance() -> None:
+    rng = np.random.default_rng(5)
+    pts = rng.normal(size=(500, 3)).astype(np.float32)
+    labels = rng.integers(-1, 3, size=500)  # region 3 is empty
+    mean, cov = _region_moments(pts, labels, 4)
+    for r in range(3):
+        sel = pts[labels == r].astype(np.float64)
+        np.testing.assert_allclose(mean[r], sel.mean(axis=0), rtol=1e-12)
+        np.testing.assert_allclose(cov[r], np.cov(sel.T, bias=True), rtol=1e-10, atol=1e-14)
+    np.testing.assert_array_equal(mean[3], 0.0)
+    np.testing.assert_array_equal(cov[3], 0.0)
+
+
+def test_relabel_drops_small_regions_and_numbers_by_size() -> None:
+    labels = np.array([[0, 0, 1], [2, 2, 2], [-1, 1, 5]])
+    out, sizes = _relabel(labels, 2)
+    # region 2 (3 points) first; 0 and 1 (2 each) keep their order; 5 (1 point) is dropped
+    np.testing.assert_array_equal(out, [[1, 1, 2], [0, 0, 0], [-1, 2, -1]])
+    np.testing.assert_array_equal(sizes, [3, 2, 2])
+    assert out.dtype == np.int32
+    empty, none = _relabel(np.full((2, 2), -1), 1)
+    assert (empty == -1).all() and len(none) == 0
+
+
+def test_touching_pairs_reach_across_a_narrow_gap_only() -> None:
+    labels = np.full((20, 40), -1, dtype=np.int32)
+    labels[:, :10] = 0
+    labels[:, 14:20] = 1  # 4 px from region 0: they touch across the gap
+    labels[:, 35:] = 2  # 15 px from region 1: too far
+    labels[0, 37] = 3  # inside region 2's area, next to it
+    np.testing.assert_array_equal(_grid_touching_pairs(labels), [[0, 1], [2, 3]])
+    assert _grid_touching_pairs(np.full((5, 5), -1, dtype=np.int32)).shape == (0, 2)
+
+
+def _otsu_with_numpy(values: np.ndarray) -> float:
+    hist, edges = np.histogram(values, bins=64)
+    mids = (edges[:-1] + edges[1:]) / 2
+    w0 = np.cumsum(hist)
+    w1 = w0[-1] - w0
+    m0 = np.cumsum(hist * mids)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        between = w0 * w1 * (m0 / w0 - (m0[-1] - m0) / w1) ** 2
+    return float(edges[int(np.argmax(np.nan_to_num(between[:-1], nan=-1.0))) + 1])
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 400), st.sampled_from([0, 1, 3]))
+def test_otsu_is_numpys_histogram_threshold(seed: int, n: int, decimals: int) -> None:
+    rng = np.random.default_rng(seed)
+    values = np.concatenate([rng.normal(0.0, 0.01, n), rng.normal(0.05, 0.01, n // 2)])
+    if decimals:
+        values = values.round(decimals)  # ties, values on bin edges, a constant array
+    assert _otsu(values) == _otsu_with_numpy(values)
+
+
+def test_otsu_splits_two_layers_between_them() -> None:
+    values = np.concatenate([np.full(100, 0.0), np.full(50, 0.1)])
+    assert 0.0 < _otsu(values) <= 0.1
+    assert _otsu(np.full(5, 2.0)) == _otsu_with_numpy(np.full(5, 2.0))
