@@ -34,6 +34,8 @@ $(STAMP): pyproject.toml
 	@test -d $(VENV) || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -e '.[dev]'
+	@echo "compiling the pipeline's numba kernels (once after an install, about 20 s)"
+	@$(BIN)/rbcdd detect assets/sim/closed_door.pcd > /dev/null
 	@touch $(STAMP)
 
 install: system-deps $(STAMP)

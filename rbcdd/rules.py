@@ -168,6 +168,15 @@ def _interval_check(
     )
 
 
+def _floor_under(floor: Plane | None, e: Extent) -> float | None:
+    """Height (m) of the floor plane under the centre of box ``e``: a floor fitted a few
+    degrees off level (a tilt the levelling missed) is not at one height everywhere."""
+    if floor is None:
+        return None
+    n = floor.normal
+    return float(-(floor.offset + n[0] * e.center[0] + n[1] * e.center[1]) / n[2])
+
+
 def _clamp(x: float, lo: float, hi: float) -> float:
     return min(max(x, lo), hi)
 
@@ -204,9 +213,11 @@ def decide(
     jambs = [p for p in vertical if _angle_from_x(p.normal) > 45.0]
     floors = [p for p in planes.planes if p.id in horizontal and p.centroid[2] < -_FLOOR_BELOW_M]
     floor = max(floors, key=lambda p: p.n_points) if floors else None
-    floor_z = None if floor is None else float(-floor.offset / floor.normal[2])
     results = [
-        _evaluate(p, ext[p.id], walls, jambs, members, extension, params, floor_z) for p in cands
+        _evaluate(
+            p, ext[p.id], walls, jambs, members, extension, params, _floor_under(floor, ext[p.id])
+        )
+        for p in cands
     ]
     results.sort(key=lambda c: (-c.n_passed, -planes.planes[c.plane_id].n_points))
     doors = tuple(c for c in results if c.is_door)

@@ -199,3 +199,18 @@ def test_a_recess_above_a_sill_seen_from_below_is_not_a_door() -> None:
     on_floor = next(k for k in back[0].checks if k.name == "on_floor")
     assert not on_floor.passed and "wall face" in on_floor.detail
     assert on_floor.value == pytest.approx(sill, abs=0.1)
+
+
+def test_the_floor_height_is_taken_under_the_door_not_under_the_sensor() -> None:
+    from rbcdd.extents import Extent
+    from rbcdd.planes import Plane
+    from rbcdd.rules import _floor_under
+
+    # a floor fitted 5 degrees off level, 1 m below the sensor at the origin
+    a = math.radians(5.0)
+    n = np.array([-math.sin(a), 0.0, math.cos(a)])
+    floor = Plane(0, 0, n, 1.0 * math.cos(a), np.zeros(3), 500, 0.002, 0.01)
+    door = Extent(0, "hull_rect", np.array([3.0, 0.5, 0.0]), np.eye(3), np.array([0.9, 2.0, 0.02]))
+    # the plane z = -1 + x tan(5°): 26 cm higher 3 m ahead than at the sensor
+    assert _floor_under(floor, door) == pytest.approx(-1.0 + 3.0 * math.tan(a), abs=1e-9)
+    assert _floor_under(None, door) is None
