@@ -41,6 +41,7 @@ _FACING_BIN_M = 0.005  # histogram bin of the left-over points' x
 _FACING_MAX_LAYERS = 12  # peaks examined
 _FACING_MIN_OBLIQUE_DEG = 55.0  # least angle of a ray from the x axis for a facing layer
 _SPLIT_SEPARATION = 3.0  # Ashman's D between the two layers' smoothed offsets
+_MEDIAN_SAMPLES = 2000
 _MAX_SPLIT_DEPTH = 3  # a region is parted at most this many times over (up to 8 layers)
 
 
@@ -399,8 +400,8 @@ def _split_layers_grid(
     Offsets are taken along the median of the region's point normals: both layers share it,
     while a plane fitted to the points tilts to pass between the layers. A region can hold
     more than two layers (a wall, the leaf recessed in it, and a strip of something else that
-    leaked in), and one threshold parts only two: each part is examined again, up to
-    ``_MAX_SPLIT_DEPTH`` times.
+    leaked in), and one threshold parts only two: each part that still shows a step is
+    examined again, up to ``_MAX_SPLIT_DEPTH`` times.
     """
     n = int(labels.max()) + 1
     if n <= 0:
@@ -421,9 +422,10 @@ def _split_layers_grid(
             mask = out[sl] == r
             if mask.sum() < 2 * params.min_region_size:
                 continue
-            layers = _two_layers(pts[sl], nrm[sl], mask, params)
-            if layers is None:
+            found = _two_layers(pts[sl], nrm[sl], mask, params)
+            if found is None:
                 continue
+            layers, smooth = found
             block = out[sl]
             block[mask] = -1
             for layer in layers:
@@ -432,7 +434,10 @@ def _split_layers_grid(
                     part = comp == c
                     if part.sum() >= params.min_region_size:
                         block[part] = next_id
-                        created.append(next_id)
+                        # examined again (offsets and smoothing of its own) only when the
+                        # offsets at hand already show a further step in it
+                        if _parts(smooth[part], params) is not None:
+                            created.append(next_id)
                         next_id += 1
             out[sl] = block
             splits += 1
@@ -442,19 +447,32 @@ def _split_layers_grid(
 
 def _two_layers(
     block_pts: np.ndarray, block_nrm: np.ndarray, mask: np.ndarray, params: SegmentParams
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """The near and far layer (masks) of the region ``mask`` in an image block, or None when
-    its offsets along the median normal do not part into two well separated groups."""
-    n_r = np.median(block_nrm[mask], axis=0)
+) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray] | None:
+    """The near and far layer (masks) of the region ``mask`` in an image block, and the
+    smoothed offsets that parted them; None when its offsets along the median normal do not
+    part into two well separated groups."""
+    inside = block_pts[mask]
+    # the median normal of a few thousand of the region's points is its median normal
+    n_r = np.median(block_nrm[mask][:: max(1, len(inside) // _MEDIAN_SAMPLES)], axis=0)
     n_r /= max(float(np.linalg.norm(n_r)), 1e-12)
-    centre = block_pts[mask].mean(axis=0)
-    off = np.where(mask, (np.nan_to_num(block_pts) - centre) @ n_r, 0.0)
+    off = np.zeros(mask.shape)
+    off[mask] = (inside - inside.mean(axis=0)) @ n_r
     # smoothing the offsets over a small window keeps a step and averages away the noise
     m = mask.astype(np.float64)
     num = ndimage.uniform_filter(off * m, size=5, mode="constant")
     den = ndimage.uniform_filter(m, size=5, mode="constant")
     smooth = np.where(mask, num / np.maximum(den, 1e-9), 0.0)
-    vals = smooth[mask]
+    t = _parts(smooth[mask], params)
+    if t is None:
+        return None
+    return (mask & (smooth <= t), mask & (smooth > t)), smooth
+
+
+def _parts(vals: np.ndarray, params: SegmentParams) -> float | None:
+    """Otsu's threshold of smoothed offsets ``vals`` when it parts them into two groups of
+    ``min_region_size`` at least ``layer_gap_m`` and ``_SPLIT_SEPARATION`` apart, else None."""
+    if len(vals) < 2 * params.min_region_size:
+        return None
     t = _otsu(vals)
     lo, hi = vals[vals <= t], vals[vals > t]
     if len(lo) < params.min_region_size or len(hi) < params.min_region_size:
@@ -463,7 +481,7 @@ def _two_layers(
     spread = math.sqrt((lo.var() + hi.var()) / 2) + 1e-12
     if gap < params.layer_gap_m or gap / spread < _SPLIT_SEPARATION:
         return None
-    return mask & (smooth <= t), mask & (smooth > t)
+    return t
 
 
 class _UnionFind:
