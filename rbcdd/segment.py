@@ -408,8 +408,8 @@ def _split_layers_grid(
     Offsets are taken along the median of the region's point normals: both layers share it,
     while a plane fitted to the points tilts to pass between the layers. A region can hold
     more than two layers (a wall, the leaf recessed in it, and a strip of something else that
-    leaked in), and one threshold parts only two: each part is parted again on the same
-    offsets, smoothed within the part alone, up to ``_MAX_SPLIT_DEPTH`` times.
+    leaked in), and one threshold parts only two: each part that still shows a step is
+    examined again, up to ``_MAX_SPLIT_DEPTH`` times.
     """
     n = int(labels.max()) + 1
     if n <= 0:
@@ -417,72 +417,79 @@ def _split_layers_grid(
     out = labels.copy()
     next_id = n
     splits = 0
-    objects = ndimage.find_objects(labels + 1)
-    for r in range(n):
-        sl = objects[r]
-        if sl is None:
-            continue
-        mask = labels[sl] == r
-        if mask.sum() < 2 * params.min_region_size:
-            continue
-        block_pts = pts[sl]
-        inside = block_pts[mask]
-        # the median normal of a few thousand of the region's points is its median normal
-        n_r = np.median(nrm[sl][mask][:: max(1, len(inside) // _MEDIAN_SAMPLES)], axis=0)
-        n_r /= max(float(np.linalg.norm(n_r)), 1e-12)
-        off = np.zeros(mask.shape)
-        off[mask] = (inside - inside.mean(axis=0)) @ n_r
-        layers = _layers(off, mask, params, _MAX_SPLIT_DEPTH)
-        if len(layers) < 2:
-            continue
-        block = out[sl]
-        block[mask] = -1
-        for layer in layers:
-            comp, k = ndimage.label(layer, structure=np.ones((3, 3)))
-            for c in range(1, k + 1):
-                part = comp == c
-                if part.sum() >= params.min_region_size:
-                    block[part] = next_id
-                    next_id += 1
-        out[sl] = block
-        splits += len(layers) - 1
+    todo = list(range(n))
+    for _ in range(_MAX_SPLIT_DEPTH):
+        if not todo:
+            break
+        objects = ndimage.find_objects(out + 1)
+        created: list[int] = []
+        for r in todo:
+            sl = objects[r] if r < len(objects) else None
+            if sl is None:
+                continue
+            mask = out[sl] == r
+            if mask.sum() < 2 * params.min_region_size:
+                continue
+            found = _two_layers(pts[sl], nrm[sl], mask, params)
+            if found is None:
+                continue
+            layers, smooth = found
+            block = out[sl]
+            block[mask] = -1
+            for layer in layers:
+                comp, k = ndimage.label(layer, structure=np.ones((3, 3)))
+                for c in range(1, k + 1):
+                    part = comp == c
+                    if part.sum() >= params.min_region_size:
+                        block[part] = next_id
+                        # examined again (offsets and smoothing of its own) only when the
+                        # offsets at hand already show a further step in it
+                        if _parts(smooth[part], params) is not None:
+                            created.append(next_id)
+                        next_id += 1
+            out[sl] = block
+            splits += 1
+        todo = created
     return out, splits
 
 
-def _layers(
-    off: np.ndarray, mask: np.ndarray, params: SegmentParams, depth: int
-) -> list[np.ndarray]:
-    """The layers (masks) of ``mask`` by its offsets ``off``.
-
-    The offsets are smoothed over a small window within ``mask`` alone (which keeps a step and
-    averages away the noise); Otsu's threshold parts them when the two sides are well
-    separated, and each side is parted again, ``depth`` times at most. A mask that does not
-    part is one layer.
-    """
-    if mask.sum() < 2 * params.min_region_size:
-        return [mask]
-    # the smoothing needs only the mask's own box (a part is often much smaller than its block)
-    rows = np.flatnonzero(mask.any(axis=1))
-    cols = np.flatnonzero(mask.any(axis=0))
-    box = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
-    m = mask[box].astype(np.float64)
-    num = ndimage.uniform_filter(off[box] * m, size=5, mode="constant")
+def _two_layers(
+    block_pts: np.ndarray, block_nrm: np.ndarray, mask: np.ndarray, params: SegmentParams
+) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray] | None:
+    """The near and far layer (masks) of the region ``mask`` in an image block, and the
+    smoothed offsets that parted them; None when its offsets along the median normal do not
+    part into two well separated groups."""
+    inside = block_pts[mask]
+    # the median normal of a few thousand of the region's points is its median normal
+    n_r = np.median(block_nrm[mask][:: max(1, len(inside) // _MEDIAN_SAMPLES)], axis=0)
+    n_r /= max(float(np.linalg.norm(n_r)), 1e-12)
+    off = np.zeros(mask.shape)
+    off[mask] = (inside - inside.mean(axis=0)) @ n_r
+    # smoothing the offsets over a small window keeps a step and averages away the noise
+    m = mask.astype(np.float64)
+    num = ndimage.uniform_filter(off * m, size=5, mode="constant")
     den = ndimage.uniform_filter(m, size=5, mode="constant")
-    smooth = np.zeros(mask.shape)
-    smooth[box] = np.where(mask[box], num / np.maximum(den, 1e-9), 0.0)
-    vals = smooth[mask]
+    smooth = np.where(mask, num / np.maximum(den, 1e-9), 0.0)
+    t = _parts(smooth[mask], params)
+    if t is None:
+        return None
+    return (mask & (smooth <= t), mask & (smooth > t)), smooth
+
+
+def _parts(vals: np.ndarray, params: SegmentParams) -> float | None:
+    """Otsu's threshold of smoothed offsets ``vals`` when it parts them into two groups of
+    ``min_region_size`` at least ``layer_gap_m`` and ``_SPLIT_SEPARATION`` apart, else None."""
+    if len(vals) < 2 * params.min_region_size:
+        return None
     t = _otsu(vals)
     lo, hi = vals[vals <= t], vals[vals > t]
     if len(lo) < params.min_region_size or len(hi) < params.min_region_size:
-        return [mask]
+        return None
     gap = float(hi.mean() - lo.mean())
     spread = math.sqrt((lo.var() + hi.var()) / 2) + 1e-12
     if gap < params.layer_gap_m or gap / spread < _SPLIT_SEPARATION:
-        return [mask]
-    near, far = mask & (smooth <= t), mask & (smooth > t)
-    if depth <= 1:
-        return [near, far]
-    return _layers(off, near, params, depth - 1) + _layers(off, far, params, depth - 1)
+        return None
+    return t
 
 
 class _UnionFind:
