@@ -6,7 +6,9 @@ METHOD.md's rules, in the aligned frame (walls facing the robot parallel to the 
    within ``parallel_tol_deg`` of the x axis);
 2. **between_walls**: the door has wall support on both sides: wall points within
    ``max_gap_m`` of each vertical edge, at the door's height, over at least ``min_support_m``
-   (one plane spanning the door above it, or two planes, alike);
+   (one plane spanning the door above it, or two planes, alike; beyond the door, returns
+   segmentation left out count when they lie on the plane of the wall that reaches the other
+   edge);
 3. **recess**: the door lies behind the wall face by a frame depth in
    [``recess_min_m``, ``recess_max_m``], on both sides;
 4. **width** and **height**: within a tolerance of the nominal 0.9 m x 2.0 m. A side that the
@@ -15,7 +17,8 @@ METHOD.md's rules, in the aligned frame (walls facing the robot parallel to the 
    with what was seen (up to the wall's edge where a wall bounds it, unbounded otherwise)
    meets the tolerance band. Two checks complete it: the plane must fill its box (*fill*), and a
    measured bottom edge must meet the floor (*on_floor*: a hinged door stands on it; niches,
-   shelves and windows do not).
+   shelves and windows do not), as must one hidden by the wall face itself (a sill) once the
+   strip such an edge can hide is allowed for.
 
 Every check records its measured value, threshold, pass/fail and margin (positive when
 passed, by how much), so every verdict can be explained, and a scan with no candidate says why.
@@ -39,12 +42,14 @@ _EDGE_SLACK_M = 0.05
 _MAX_WALL_SAMPLES = 4000
 _JAMB_COS = math.cos(math.radians(30.0))
 _FLOOR_BELOW_M = 0.3  # a horizontal plane this far below the sensor is floor, not a table top
+# returns in no plane that extend a wall's plane: within max(factor x its inlier distance, min)
 _EXTENSION_TOL_FACTOR = 2.5
-_SILL_TOL_M = 0.03  # an occluder this close to the wall face's depth is the wall itself
-_SILL_TOL_FRACTION = 0.25
 _EXTENSION_TOL_MIN_M = 0.02
 _EXTENSION_MIN_POINTS = 20  # fewer returns on a wall's plane beyond an edge are not support
 _EXTENSION_BAND = 0.1  # of the door's height kept clear at top and bottom (floor, head lines)
+# an occluder under a bottom edge this close to the wall face's depth is the wall itself (a sill)
+_SILL_TOL_M = 0.03
+_SILL_TOL_FRACTION = 0.25
 
 
 @dataclass(frozen=True)
