@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bad_inputs import pcd_header as header
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -87,26 +88,6 @@ def save_pypcd4(
     pc.metadata = pc.metadata.derive(width=w, height=h)
     pc.save(str(path), encoding=Encoding(encoding))
     return path
-
-
-def header(
-    n: int,
-    *,
-    fields: str = "x y z",
-    size: str = "4 4 4",
-    type_: str = "F F F",
-    count: str = "1 1 1",
-    width: int | None = None,
-    height: int = 1,
-    points: int | None = None,
-    data: str = "binary",
-) -> bytes:
-    width = n if width is None else width
-    points = n if points is None else points
-    return (
-        f"VERSION 0.7\nFIELDS {fields}\nSIZE {size}\nTYPE {type_}\nCOUNT {count}\n"
-        f"WIDTH {width}\nHEIGHT {height}\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {points}\nDATA {data}\n"
-    ).encode("ascii")
 
 
 def write_ascii_pcd(
