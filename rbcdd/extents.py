@@ -477,6 +477,10 @@ def _fill(
     return _fill_kernel(ab, cell, nx, ny)
 
 
+_GAP_ROW = 0.1  # a row with less of its cells occupied is a gap across the surface
+_FULL_ROW = 0.5  # ... when it lies between two rows with at least this share occupied
+
+
 @njit(cache=True)
 def _fill_kernel(ab: np.ndarray, cell: float, nx: int, ny: int) -> float:
     """:func:`_fill` from the points' face coordinates ``ab`` (M, 2), metres from a corner."""
@@ -486,27 +490,31 @@ def _fill_kernel(ab: np.ndarray, cell: float, nx: int, ny: int) -> float:
         iy = min(max(int(ab[i, 1] / cell), 0), ny - 1)
         occupied[iy, ix] = True
     # a surface cut across its whole width (shelf boards before a wall) is not one surface:
-    # rows between the first and last that hold (almost) no points make the fill 0
+    # a row that holds (almost) no points between two well-filled rows makes the fill 0 (the
+    # sparse rows where a slanted border or a tilted box cuts the plane's ends do not count)
     total = 0
+    any_row = False
     first, last = -1, -1
     for r in range(ny):
         count = 0
         for c in range(nx):
             count += occupied[r, c]
         total += count
-        if count / nx >= 0.1:
+        if count / nx >= _GAP_ROW:
+            any_row = True
+        if count / nx >= _FULL_ROW:
             if first < 0:
                 first = r
             last = r
+    if ny >= 4 and not any_row:
+        return 0.0
     if ny >= 4 and first >= 0:
         for r in range(first, last + 1):
             count = 0
             for c in range(nx):
                 count += occupied[r, c]
-            if not count / nx >= 0.1:
+            if not count / nx >= _GAP_ROW:
                 return 0.0
-    if ny >= 4 and first < 0:
-        return 0.0
     return total / (nx * ny)
 
 

@@ -16,6 +16,7 @@ from rbcdd.extents import (
     _cross,
     _edge_flags,
     _fill,
+    _fill_kernel,
     box_of,
     hull_candidates,
     min_area_rect,
@@ -205,6 +206,19 @@ def test_fill_of_a_full_face_a_cut_face_and_a_sparse_one() -> None:
     both = np.vstack([left, face[face[:, 1] > 0.44]])
     fill = _fill(both, *box_of(both, plane, "hull_rect"), 0.02 / 2.0)
     assert 0.2 < fill < 0.4
+
+
+def test_fill_is_not_cut_by_the_sparse_rows_of_a_slanted_end() -> None:
+    # an oblique leaf cut by the image border: the border crosses it on a slant, so the rows at
+    # its end hold only a few cells, and noise makes their shares rise unevenly (here 3 of 18
+    # cells, then 1, then full rows); face coordinates in cells, one point per occupied cell
+    rows = [range(15, 18), range(17, 18)] + [range(18)] * 38
+    ab = np.array([(c + 0.5, r + 0.5) for r, cols in enumerate(rows) for c in cols])
+    fill = _fill_kernel(ab, 1.0, 18, 40)
+    assert fill == len(ab) / (18 * 40)
+    # an empty row between two full ones is still a cut across the surface
+    cut = ab[ab[:, 1] != 20.5]
+    assert _fill_kernel(cut, 1.0, 18, 40) == 0.0
 
 
 def test_boundary_marks_pixels_beside_another_label_or_the_border() -> None:
