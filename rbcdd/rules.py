@@ -50,6 +50,10 @@ _EXTENSION_BAND = 0.1  # of the door's height kept clear at top and bottom (floo
 # an occluder under a bottom edge this close to the wall face's depth is the wall itself (a sill)
 _SILL_TOL_M = 0.03
 _SILL_TOL_FRACTION = 0.25
+# the narrowest strip of leaf that counts as seen when a jamb must hide the rest (about 6 point
+# columns on a leaf 3.5 m away seen at 75 degrees: enough for its plane and its far edge)
+_MIN_SEEN_M = 0.15
+_CASING_PROUD_M = 0.05  # how far a door casing (architrave) may stand proud of the wall face
 
 
 @dataclass(frozen=True)
@@ -143,15 +147,27 @@ def _angle_between(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _interval_check(
-    rule: int, name: str, lo: float, hi: float, nominal: float, tol: float, seen_fraction: float
+    rule: int,
+    name: str,
+    lo: float,
+    hi: float,
+    nominal: float,
+    tol: float,
+    seen_fraction: float,
+    hidden: float = 0.0,
 ) -> Check:
     """Does ``[lo, hi]`` (what is consistent with what was seen) meet ``nominal ± tol``?
 
-    A clipped measurement must still show ``seen_fraction`` of the smallest size allowed: a
-    sliver whose sides are all cut says nothing about the size of what it belongs to.
+    A clipped measurement must still show ``seen_fraction`` of the smallest size allowed that
+    the sensor could see: a sliver whose sides are all cut says nothing about the size of what
+    it belongs to. ``hidden`` (m) is what an occluding edge in front of the plane must hide
+    whatever the plane's size (the jamb seen along the wall): it cannot be seen, so it is not
+    asked for, down to ``_MIN_SEEN_M``.
     """
     band = (nominal - tol, nominal + tol)
     least = seen_fraction * band[0]
+    if hidden > 0:
+        least = max(min(least, seen_fraction * (band[0] - hidden)), _MIN_SEEN_M)
     margin = min(hi - band[0], band[1] - lo, lo - least)
     if hi - lo < 1e-9:
         detail = f"measured {lo:.3f} m"
@@ -180,6 +196,17 @@ def _floor_under(floor: Plane | None, e: Extent) -> float | None:
         return None
     n = floor.normal
     return float(-(floor.offset + n[0] * e.center[0] + n[1] * e.center[1]) / n[2])
+
+
+def _is_wall_face(occluder_depth: float, recess: float, params: RuleParams) -> bool:
+    """Is an occluder ``occluder_depth`` (m) in front of the plane the edge of a wall that
+    stands ``recess`` (m) in front of it, at a frame's depth (or of a casing proud of it)?"""
+    tol = max(_SILL_TOL_M, _SILL_TOL_FRACTION * recess)
+    return (
+        math.isfinite(occluder_depth)
+        and params.recess_min_m <= recess <= params.recess_max_m
+        and recess - tol <= occluder_depth <= recess + tol + _CASING_PROUD_M
+    )
 
 
 def _clamp(x: float, lo: float, hi: float) -> float:
@@ -552,6 +579,7 @@ def _evaluate(
     # rule 4: intervals of sizes consistent with what was seen
     w_lo = float(e.size[0])
     w_hi = w_lo
+    w_hidden = 0.0  # what the occluding edges must hide, at the least
     for sign, side_name, found in ((1, "left", left), (-1, "right", right)):
         if not e.clipped.get(side_name):
             continue
@@ -564,6 +592,8 @@ def _evaluate(
         occ = e.occluder_depth.get(side_name, math.nan)
         hidden = _occluded_strip(e, sign, max(found[0], occ) if math.isfinite(occ) else found[0])
         w_hi += max(found[1], hidden) + _EDGE_SLACK_M
+        if _is_wall_face(occ, found[0], params):  # the wall's own edge hides the strip
+            w_hidden += _occluded_strip(e, sign, found[0])
     h_lo = float(e.size[1])
     h_hi = h_lo
     if e.clipped.get("top"):
@@ -582,7 +612,9 @@ def _evaluate(
             h_hi = math.inf
     frac = params.min_seen_fraction
     checks.append(
-        _interval_check(4, "width", w_lo, w_hi, params.door_width_m, params.width_tol_m, frac)
+        _interval_check(
+            4, "width", w_lo, w_hi, params.door_width_m, params.width_tol_m, frac, w_hidden
+        )
     )
     checks.append(
         _interval_check(4, "height", h_lo, h_hi, params.door_height_m, params.height_tol_m, frac)

@@ -214,3 +214,58 @@ def test_the_floor_height_is_taken_under_the_door_not_under_the_sensor() -> None
     # the plane z = -1 + x tan(5°): 26 cm higher 3 m ahead than at the sensor
     assert _floor_under(floor, door) == pytest.approx(-1.0 + 3.0 * math.tan(a), abs=1e-9)
     assert _floor_under(None, door) is None
+
+
+def _grazing_door() -> PipelineResult:
+    """A closed door 0.81 m wide whose leaf is 0.18 m behind the wall face, seen 20 degrees
+    off the wall line 2.4 m away: the near jamb hides about two thirds of the leaf."""
+    from rbcdd import synth
+
+    spec = synth.SceneSpec(
+        state="closed", door_width_m=0.81, recess_m=0.18, wall_thickness_m=0.25, casing=False
+    )
+    pose = synth.SensorPose(x=-0.6, y=2.3, z=0.92, heading_deg=-70.3)
+    pts = synth.render(synth.build_scene(spec), synth.Camera(), pose, synth.NoiseModel(), 0)
+    return detect(make_scan(pts, heading_deg=-70.3, heading_source="cli"))
+
+
+def test_a_leaf_mostly_hidden_by_the_jamb_is_asked_only_for_what_can_be_seen(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from rbcdd import rules
+
+    d = _grazing_door().decision
+    assert d.closed_door, d.reason
+    width = next(k for k in d.doors[0].checks if k.name == "width")
+    # less than half the narrowest door (0.35 m) is in view, the rest behind the wall's edge
+    assert width.passed and width.value is not None and width.value < 0.3
+    assert "clipped" in width.detail
+    # an occluder that is not the wall's edge (here: none is taken to be) hides nothing that
+    # must be excused, and the same strip is too little to size a door
+    monkeypatch.setattr(rules, "_is_wall_face", lambda occ, recess, params: False)
+    missed = _grazing_door().decision
+    assert not missed.closed_door
+    assert "less than 0.35 m seen" in missed.reason
+
+
+def test_the_seen_share_excuses_what_must_be_hidden_down_to_a_floor() -> None:
+    from rbcdd.rules import _MIN_SEEN_M, _interval_check
+
+    # band 0.7-1.1 m; half of 0.7 m must be seen, less what a jamb must hide
+    assert not _interval_check(4, "width", 0.3, 0.9, 0.9, 0.2, 0.5).passed
+    assert _interval_check(4, "width", 0.3, 0.9, 0.9, 0.2, 0.5, hidden=0.2).passed
+    assert not _interval_check(4, "width", 0.24, 0.9, 0.9, 0.2, 0.5, hidden=0.2).passed
+    # however much is hidden, a strip narrower than the floor is a sliver
+    assert not _interval_check(4, "width", _MIN_SEEN_M - 0.01, 0.9, 0.9, 0.2, 0.5, 0.7).passed
+    assert _interval_check(4, "width", _MIN_SEEN_M + 0.01, 0.9, 0.9, 0.2, 0.5, 0.7).passed
+
+
+def test_only_an_occluder_at_the_wall_faces_depth_is_the_walls_edge() -> None:
+    from rbcdd.rules import _is_wall_face
+
+    p = Params().rules
+    assert _is_wall_face(0.15, 0.15, p)
+    assert _is_wall_face(0.19, 0.15, p)  # a casing proud of the face
+    assert not _is_wall_face(0.03, 0.15, p)  # something just in front of the leaf
+    assert not _is_wall_face(math.nan, 0.15, p)
+    assert not _is_wall_face(0.5, 0.5, p)  # deeper than a frame
