@@ -54,6 +54,14 @@ _SILL_TOL_FRACTION = 0.25
 # columns on a leaf 3.5 m away seen at 75 degrees: enough for its plane and its far edge)
 _MIN_SEEN_M = 0.15
 _CASING_PROUD_M = 0.05  # how far a door casing (architrave) may stand proud of the wall face
+# a jamb's reveal: returns within this of one width coordinate, whose depths fill this share of
+# bins of this size from the leaf to the wall face
+_REVEAL_HALF_M = 0.025
+_REVEAL_BIN_M = 0.01
+_REVEAL_COVER = 0.8
+_REVEAL_NOISE_FACTOR = 2.0
+_REVEAL_MIN_DEPTH_M = 0.03
+_REVEAL_ID = -2  # the support's "plane id" when the reveal's returns bear it
 
 
 @dataclass(frozen=True)
@@ -244,10 +252,22 @@ def decide(
     cands = [p for p in vertical if p.n_points >= params.min_door_points]
     jambs = [p for p in vertical if _angle_from_x(p.normal) > 45.0]
     floors = [p for p in planes.planes if p.id in horizontal and p.centroid[2] < -_FLOOR_BELOW_M]
-    floor = max(floors, key=lambda p: p.n_points) if floors else None
+    # the floor is the lowest of them: a table or a cabinet top below the sensor can hold more
+    # points than the floor beyond it
+    floors = [p for p in floors if p.n_points >= params.min_door_points] or floors
+    floor = min(floors, key=lambda p: p.centroid[2]) if floors else None
+    seen = pts[normals.valid.ravel()]
     results = [
         _evaluate(
-            p, ext[p.id], walls, jambs, members, extension, params, _floor_under(floor, ext[p.id])
+            p,
+            ext[p.id],
+            walls,
+            jambs,
+            members,
+            extension,
+            seen,
+            params,
+            _floor_under(floor, ext[p.id]),
         )
         for p in cands
     ]
@@ -366,7 +386,65 @@ def _chain(
 def _support_name(found: tuple[float, float, float, int] | None) -> str:
     if found is None:
         return "-"
+    if found[3] == _REVEAL_ID:
+        return "the jamb's reveal"
     return f"plane {found[3]}" if found[3] >= 0 else "the occluding edge"
+
+
+def jamb_reveal(
+    points: np.ndarray, e: Extent, sign: int, params: RuleParams, noise_m: float = 0.01
+) -> tuple[float, float, float] | None:
+    """The reveal of the jamb beside one vertical edge of a door plane, from the returns alone.
+
+    The reveal is the surface across the frame's depth, from the leaf's edge to the wall
+    face, perpendicular to both. It is taken to be there when the returns in front of the plane,
+    just beyond the edge and at the door's height, hold a strip at one width coordinate whose
+    depths run without a hole from the leaf up to a frame's depth.
+
+    Parameters
+    ----------
+    points : (N, 3) valid returns, metres, aligned frame.
+    e : the door plane's box.
+    sign : +1 for the left (+width) edge, -1 for the right one.
+    params : the rules' parameters.
+    noise_m : the door plane's inlier distance: returns nearer the plane than
+        ``_REVEAL_NOISE_FACTOR`` times it may be the plane's own, and the reveal must run at least
+        ``_REVEAL_MIN_DEPTH_M`` beyond that.
+
+    Returns
+    -------
+    ``(depth, gap, span)``: the reveal's front (the wall face) in front of the plane, its
+    distance beyond the edge and its height span, metres; None when there is no such strip.
+    """
+    half = e.size / 2
+    d_lo = max(0.5 * params.recess_min_m, _REVEAL_NOISE_FACTOR * noise_m, _REVEAL_BIN_M)
+    d_hi = params.recess_max_m + _CASING_PROUD_M
+    rel = (points - e.center) @ e.axes
+    a = rel[:, 0] * sign - half[0]
+    sel = (
+        (a >= -2 * _EDGE_SLACK_M)
+        & (a <= params.max_gap_m)
+        & (np.abs(rel[:, 1]) <= half[1])
+        & (rel[:, 2] >= d_lo)
+        & (rel[:, 2] <= d_hi)
+    )
+    if int(sel.sum()) < _EXTENSION_MIN_POINTS:
+        return None
+    a_sel, b_sel, d_sel = a[sel], rel[sel, 1], rel[sel, 2]
+    a0 = float(np.median(a_sel))
+    on = np.abs(a_sel - a0) <= _REVEAL_HALF_M
+    if int(on.sum()) < _EXTENSION_MIN_POINTS:
+        return None
+    depth, height = d_sel[on], b_sel[on]
+    front = float(np.percentile(depth, 95))
+    if not max(params.recess_min_m, d_lo + _REVEAL_MIN_DEPTH_M) <= front <= d_hi:
+        return None
+    n_bins = max(1, int((front - d_lo) / _REVEAL_BIN_M))
+    counts, _ = np.histogram(depth, bins=n_bins, range=(d_lo, front))
+    if float(np.mean(counts > 0)) < _REVEAL_COVER:
+        return None
+    b_lo, b_hi = np.percentile(height, [5, 95])
+    return front, max(0.0, a0), float(b_hi - b_lo)
 
 
 def _hidden_strip(e: Extent, axis: int, sign: int, depth: float) -> float:
@@ -409,6 +487,7 @@ def _evaluate(
     jambs: list[Plane],
     members: dict[int, np.ndarray],
     extension: dict[int, np.ndarray],
+    seen: np.ndarray,
     params: RuleParams,
     floor_z: float | None,
 ) -> Candidate:
@@ -492,6 +571,16 @@ def _evaluate(
                 cur[1],
             ):
                 best[sign] = (depth, gap, overlap, j.id)
+    # seen along the wall, the far wall gives no return at all, and the jamb's reveal, which
+    # faces the sensor, holds too few pixels for a plane of its own (its returns join the
+    # planes around it): the returns themselves show it standing at the edge
+    for sign in (1, -1):
+        cur = best[sign]
+        if cur is not None and cur[2] >= params.min_support_m:
+            continue
+        found = jamb_reveal(seen, e, sign, params, door.threshold)
+        if found is not None and (cur is None or found[2] >= params.min_support_m):
+            best[sign] = (*found, _REVEAL_ID)
     # seen along the wall, the near-side wall may be too oblique to give a plane at all; what
     # the sensor does see there is that the leaf's edge is hidden by something standing in front
     # of it at a frame's depth: the edge of the wall or of the casing

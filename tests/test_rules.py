@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from scenes import heading_towards, render, robot_at, wall_with_door
 
+from rbcdd.extents import Extent
 from rbcdd.params import Params
 from rbcdd.pipeline import PipelineResult, detect
 from rbcdd.scan import make_scan
@@ -269,3 +270,60 @@ def test_only_an_occluder_at_the_wall_faces_depth_is_the_walls_edge() -> None:
     assert not _is_wall_face(0.03, 0.15, p)  # something just in front of the leaf
     assert not _is_wall_face(math.nan, 0.15, p)
     assert not _is_wall_face(0.5, 0.5, p)  # deeper than a frame
+
+
+def _door_box() -> Extent:
+    from rbcdd.extents import Extent
+
+    # a leaf 0.9 m x 2 m at x = 2, facing the sensor at the origin: width along +y, height +z
+    axes = np.array([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    return Extent(0, "hull_rect", np.array([2.0, 0.0, 0.0]), axes, np.array([0.9, 2.0, 0.02]))
+
+
+def _grid(x: tuple[float, float], y: tuple[float, float], z: tuple[float, float]) -> np.ndarray:
+    g = np.meshgrid(np.linspace(*x, 16), np.linspace(*y, 8), np.linspace(*z, 60))
+    return np.column_stack([v.ravel() for v in g])
+
+
+def test_a_jamb_reveal_is_found_in_the_returns_beside_the_edge() -> None:
+    from rbcdd.rules import jamb_reveal
+
+    p = Params().rules
+    e = _door_box()
+    # the reveal: a face at y = 0.47 (0.02 m beyond the left edge) running from the leaf to
+    # the wall face 0.15 m in front of it, over the door's height
+    reveal = _grid((1.85, 1.995), (0.465, 0.475), (-0.95, 0.95))
+    found = jamb_reveal(reveal, e, 1, p)
+    assert found is not None
+    front, gap, span = found
+    assert front == pytest.approx(0.15, abs=0.01)
+    assert gap == pytest.approx(0.02, abs=0.01)
+    assert span == pytest.approx(1.9 * 0.9, abs=0.1)  # the 5th to 95th percentile of heights
+    assert jamb_reveal(reveal, e, -1, p) is None  # nothing beside the right edge
+    # a surface parallel to the leaf in front of it (a wall face, furniture) is no reveal
+    assert jamb_reveal(_grid((1.845, 1.855), (0.46, 0.8), (-0.95, 0.95)), e, 1, p) is None
+    # nor are returns within the leaf's own noise of it
+    assert jamb_reveal(_grid((1.985, 1.995), (0.46, 0.48), (-0.95, 0.95)), e, 1, p) is None
+    # nor a face that stops short of the leaf (a gap in its depths)
+    short = reveal[reveal[:, 0] < 1.9]
+    assert jamb_reveal(np.vstack([short, reveal[reveal[:, 0] > 1.98]]), e, 1, p) is None
+
+
+def test_the_floor_is_the_lowest_horizontal_plane_not_the_largest() -> None:
+    from scenes import Rect
+
+    # a table top 0.75 m high, between the robot and the wall right of the door, seen from
+    # 1.2 m: near and wide in the image, it holds more returns than the floor beyond it
+    rects = [*wall_with_door(recess=0.12), Rect(2, 0.75, (-3.0, -2.5), (-1.0, -0.3))]
+    xy = robot_at(3.4, 90.0)
+    psi = heading_towards(xy)
+    pts = render(rects, xy, psi, sensor_height=1.2, noise_m=0.004)
+    res = detect(make_scan(pts, heading_deg=psi, heading_source="cli"))
+    tops = sorted(
+        (p for p in res.planes.planes if abs(p.normal[2]) > 0.99), key=lambda p: p.n_points
+    )
+    assert len(tops) == 2 and tops[-1].centroid[2] > tops[0].centroid[2]  # the table is larger
+    d = res.decision
+    assert d.closed_door, d.reason
+    on_floor = next(k for k in d.doors[0].checks if k.name == "on_floor")
+    assert on_floor.value is not None and abs(on_floor.value) < 0.05
