@@ -60,6 +60,13 @@ REPORT_FORMAT = "rbcdd-eval/1"
 DASK_CONNECT_TIMEOUT_S = 10.0
 """How long :func:`run_tasks` waits for a Dask scheduler before giving up, seconds."""
 
+LEAF_SEEN_EDGES_M = (0.0, 0.1, 0.2, 0.35, 0.5, 0.7)
+"""Bins of the closed-door detection by how much of the leaf's width came back (the last one
+open above), metres: a simulated scan's ``leaf_seen_width_m``."""
+
+LEAF_SEEN_MIN_M = 0.2
+"""The report's second Table 2 counts only closed doors with at least this much leaf in view."""
+
 _REGION_UPPER_DEG = (30.0, 60.0, 120.0, 150.0)
 _BAND_UPPER_M = (2.0, 2.5, 3.0)
 _EPS = 1e-9
@@ -248,6 +255,7 @@ class Truth:
     door_width_m, door_height_m : the door's size, metres.
     region, band : Table 2 cell, or None when unknown or outside the table.
     distance_m, angle_deg : the robot's position around the door centre.
+    leaf_seen_m : how much of the leaf's width came back (simulated scans), metres, or None.
     """
 
     label: str | None
@@ -259,6 +267,7 @@ class Truth:
     band: str | None = None
     distance_m: float | None = None
     angle_deg: float | None = None
+    leaf_seen_m: float | None = None
 
 
 def _finite(side: Mapping[str, Any], key: str) -> float | None:
@@ -323,6 +332,7 @@ def truth_from_sidecar(side: Mapping[str, Any]) -> Truth:
         band=band if band is not None else band_of(distance),
         distance_m=distance,
         angle_deg=angle,
+        leaf_seen_m=_finite(side, "leaf_seen_width_m"),
     )
 
 
@@ -457,6 +467,7 @@ class EvalRecord:
             "door_center_sensor": _vec(t.door_center_sensor) if t else None,
             "door_width_m": _r(t.door_width_m) if t else None,
             "door_height_m": _r(t.door_height_m) if t else None,
+            "leaf_seen_width_m": _r(t.leaf_seen_m) if t else None,
             "predicted_center_sensor": _vec(self.predicted_center_sensor),
             "predicted_width_m": _r(self.predicted_width_m),
             "predicted_height_m": _r(self.predicted_height_m),
@@ -487,6 +498,7 @@ class EvalRecord:
                 band=d.get("band"),
                 distance_m=d.get("distance_m"),
                 angle_deg=d.get("angle_deg"),
+                leaf_seen_m=d.get("leaf_seen_width_m"),
             )
         dec = d.get("decided_by")
         return cls(
@@ -939,12 +951,20 @@ class EvalReport:
         out["scored"] = out["scans"] - out["failed"]
         return out
 
-    def table2(self) -> dict[tuple[str, str], Cell]:
-        """Closed-door detection by (region, band), every cell present (the method's Table 2)."""
+    def table2(self, min_leaf_seen_m: float | None = None) -> dict[tuple[str, str], Cell]:
+        """Closed-door detection by (region, band), every cell present (the method's Table 2).
+
+        ``min_leaf_seen_m``: count only the scans known to show at least this much of the leaf's
+        width (a simulated scan's ``leaf_seen_width_m``).
+        """
         cells = {(r, b): [0, 0] for r in REGIONS for b in BANDS}
         for rec in self.scored:
             t = rec.truth
             assert t is not None
+            if min_leaf_seen_m is not None and (
+                t.leaf_seen_m is None or t.leaf_seen_m < min_leaf_seen_m
+            ):
+                continue
             if t.closed and t.region is not None and t.band is not None:
                 cells[(t.region, t.band)][0] += 1
                 cells[(t.region, t.band)][1] += int(bool(rec.predicted_closed))
@@ -954,6 +974,24 @@ class EvalReport:
         """Every scored closed-door scan, detected or not (the table's total)."""
         c = self.counts()
         return Cell(c["tp"] + c["fn"], c["tp"])
+
+    def detection_by_leaf_seen(self) -> list[tuple[float, float, Cell]]:
+        """Closed-door detection by how much of the leaf's width came back: ``(from_m, to_m,
+        cell)`` per bin of :data:`LEAF_SEEN_EDGES_M` (the last open above: ``to_m`` infinite);
+        empty when no scan carries ``leaf_seen_width_m``."""
+        seen = [
+            (r.truth.leaf_seen_m, bool(r.predicted_closed))
+            for r in self.scored
+            if r.truth is not None and r.truth.closed and r.truth.leaf_seen_m is not None
+        ]
+        if not seen:
+            return []
+        edges = (*LEAF_SEEN_EDGES_M, math.inf)
+        out = []
+        for lo, hi in itertools.pairwise(edges):
+            hits = [d for w, d in seen if lo <= w < hi]
+            out.append((lo, hi, Cell(len(hits), sum(hits))))
+        return out
 
     def false_positive_rates(self) -> dict[str, Cell]:
         """False alarms by negative state; the five states always, other labels as they occur."""
@@ -1027,9 +1065,11 @@ class EvalReport:
 
         Keys: ``format``, ``source``, ``executor``, ``wall_time_s``, ``scans_per_s``,
         ``params``, ``counts``, ``accuracy``, ``precision``, ``recall``, ``detection``,
-        ``table2``, ``false_positive``, ``false_positive_rates``, ``center_error_m``,
-        ``size_error_m``, ``timings_ms``, ``wrong``, ``failed`` and (unless left out)
-        ``records``. Rates are fractions in [0, 1], or null when nothing was counted.
+        ``table2``, ``detection_by_leaf_seen`` and ``table2_leaf_seen`` (simulated scans that
+        say how much leaf came back; empty and null otherwise), ``false_positive``,
+        ``false_positive_rates``, ``center_error_m``, ``size_error_m``, ``timings_ms``,
+        ``wrong``, ``failed`` and (unless left out) ``records``. Rates are fractions in
+        [0, 1], or null when nothing was counted.
         """
 
         def cell(c: Cell) -> dict[str, Any]:
@@ -1051,6 +1091,19 @@ class EvalReport:
             "recall": _r(self.recall),
             "detection": cell(self.detection()),
             "table2": [{"region": r, "band": b, **cell(c)} for (r, b), c in self.table2().items()],
+            "detection_by_leaf_seen": [
+                {"from_m": lo, "to_m": None if math.isinf(hi) else hi, **cell(c)}
+                for lo, hi, c in self.detection_by_leaf_seen()
+            ],
+            "table2_leaf_seen": {
+                "min_leaf_seen_m": LEAF_SEEN_MIN_M,
+                "cells": [
+                    {"region": r, "band": b, **cell(c)}
+                    for (r, b), c in self.table2(LEAF_SEEN_MIN_M).items()
+                ],
+            }
+            if self.detection_by_leaf_seen()
+            else None,
             "false_positive": cell(self.false_positives()),
             "false_positive_rates": {s: cell(c) for s, c in self.false_positive_rates().items()},
             "center_error_m": stats(self.center_error()),
@@ -1440,9 +1493,10 @@ def format_table2(report: EvalReport) -> str:
     return "\n".join(_table(rows, [False, False, True, True, True]))
 
 
-def format_grid(report: EvalReport) -> str:
-    """Table 2 as a grid: a row per angle region, a column per band, ``rate (NOS)`` cells."""
-    cells = report.table2()
+def format_grid(report: EvalReport, min_leaf_seen_m: float | None = None) -> str:
+    """Table 2 as a grid: a row per angle region, a column per band, ``rate (NOS)`` cells
+    (``min_leaf_seen_m``: as :meth:`EvalReport.table2`)."""
+    cells = report.table2(min_leaf_seen_m)
     rows = [["Angle \\ m", *BANDS]]
     for region in REGIONS:
         row = [region]
@@ -1492,8 +1546,22 @@ def format_report(report: EvalReport) -> str:
         "",
         format_grid(report),
         "",
-        "False positives by negative state",
     ]
+    by_leaf = report.detection_by_leaf_seen()
+    if by_leaf:
+        lines.append("Closed-door detection by the width of leaf that came back (simulated)")
+        rows = [["Leaf seen (m)", "NOS", "Detected", "Rate"]]
+        for lo, hi, cell in by_leaf:
+            span = f"{lo:.2f}+" if math.isinf(hi) else f"{lo:.2f}-{hi:.2f}"
+            rows.append([span, str(cell.n), str(cell.hits), _pct(cell.rate)])
+        lines += _table(rows, [False, True, True, True])
+        lines += [
+            "",
+            f"Table 2 over the closed doors with at least {LEAF_SEEN_MIN_M:.2f} m of leaf in view",
+            format_grid(report, LEAF_SEEN_MIN_M),
+            "",
+        ]
+    lines.append("False positives by negative state")
     rows = [["State", "NOS", "False alarms", "Rate"]]
     for state, cell in report.false_positive_rates().items():
         rows.append([state, str(cell.n), str(cell.hits), _pct(cell.rate)])

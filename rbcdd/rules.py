@@ -578,9 +578,9 @@ def _evaluate(
         cur = best[sign]
         if cur is not None and cur[2] >= params.min_support_m:
             continue
-        found = jamb_reveal(seen, e, sign, params, door.threshold)
-        if found is not None and (cur is None or found[2] >= params.min_support_m):
-            best[sign] = (*found, _REVEAL_ID)
+        reveal = jamb_reveal(seen, e, sign, params, door.threshold)
+        if reveal is not None and (cur is None or reveal[2] >= params.min_support_m):
+            best[sign] = (*reveal, _REVEAL_ID)
     # seen along the wall, the near-side wall may be too oblique to give a plane at all; what
     # the sensor does see there is that the leaf's edge is hidden by something standing in front
     # of it at a frame's depth: the edge of the wall or of the casing

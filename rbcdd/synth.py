@@ -867,6 +867,19 @@ class Renderer:
     ) -> np.ndarray:
         """Render what the sensor reports: an organized cloud in the body frame.
 
+        The same as :meth:`render_labelled`'s points; see there.
+        """
+        return self.render_labelled(camera, pose, noise, rng)[0]
+
+    def render_labelled(
+        self,
+        camera: Camera,
+        pose: SensorPose,
+        noise: NoiseModel,
+        rng: np.random.Generator | int | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Render what the sensor reports, with what each return truly is.
+
         Pixels return nothing where the ray misses, meets the surface beyond
         ``camera.max_incidence_deg``, or hits a point the projector cannot light; the noise
         then perturbs (and for "kinect" quantizes) the optical depth, depths outside the
@@ -882,10 +895,14 @@ class Renderer:
 
         Returns
         -------
-        np.ndarray : (H, W, 3) float32, metres, body frame; NaN where there is no return.
+        points : (H, W, 3) float32, metres, body frame; NaN where there is no return.
+        labels : (H, W) int16, the :class:`Surface` each return came from; ``Surface.NONE``
+            where there is no return.
+        hits : (H, W, 3) float32, the exact (noise-free) surface point of each return, metres,
+            wall frame; NaN where there is no return.
         """
         gen = np.random.default_rng(rng)
-        t_hit, _, cos_inc, d_world, _ = self._cast_flat(camera, pose)
+        t_hit, prim, cos_inc, d_world, _ = self._cast_flat(camera, pose)
         cos_limit = math.cos(math.radians(camera.max_incidence_deg))
         idx = np.flatnonzero(np.isfinite(t_hit) & (cos_inc >= cos_limit))
         idx = self._lit(camera, pose, idx, t_hit, d_world)
@@ -902,7 +919,16 @@ class Renderer:
         depth = flat.reshape(camera.height, camera.width)
         if noise.kind != "none":
             depth[_dropout_mask(depth.shape, noise, gen)] = np.nan
-        return ray_directions_body(camera) * depth[..., None]
+        returned = np.isfinite(depth.ravel())
+        labels = np.where(returned, self._labels[prim], np.int16(Surface.NONE))
+        hits = pose.position.astype(np.float32) + d_world * t_hit[:, None]
+        hits[~returned] = np.nan
+        shape = (camera.height, camera.width)
+        return (
+            ray_directions_body(camera) * depth[..., None],
+            labels.astype(np.int16).reshape(shape),
+            hits.astype(np.float32).reshape((*shape, 3)),
+        )
 
 
 @lru_cache(maxsize=8)
@@ -1139,11 +1165,33 @@ def simulate(sample: Sample) -> tuple[np.ndarray, dict[str, Any]]:
     Returns
     -------
     points : (H, W, 3) float32, metres, body frame, NaN where no return.
-    sidecar : the sample's ground truth (:func:`sample_sidecar`).
+    sidecar : the sample's ground truth (:func:`sample_sidecar`), and for a door state
+        ``leaf_seen_width_m``, how much of the leaf's width came back (:func:`leaf_seen_width`).
     """
     renderer = Renderer(build_scene(sample.scene))
-    points = renderer.render(sample.camera, sample.pose, sample.noise, sample.seed)
-    return points, sample_sidecar(sample)
+    points, labels, hits = renderer.render_labelled(
+        sample.camera, sample.pose, sample.noise, sample.seed
+    )
+    side = sample_sidecar(sample)
+    if sample.scene.state in DOOR_STATES:
+        side["leaf_seen_width_m"] = _r(leaf_seen_width(labels, hits))
+    return points, side
+
+
+def leaf_seen_width(labels: np.ndarray, hits: np.ndarray) -> float:
+    """How much of the leaf's width the sensor saw: the extent along the wall (wall-frame y) of
+    the returns from the leaf, metres; 0 when none came back.
+
+    A jamb seen along the wall hides the rest, and the grazing-incidence limit takes more: this
+    is the most any detector that looks at the leaf can use (the evaluation reports detection
+    by it).
+
+    Parameters
+    ----------
+    labels, hits : as from :meth:`Renderer.render_labelled`.
+    """
+    y = hits[..., 1][labels == Surface.LEAF]
+    return float(y.max() - y.min()) if y.size >= 2 else 0.0
 
 
 def _target_edges(spec: SceneSpec) -> np.ndarray:

@@ -169,12 +169,14 @@ def test_json_keys_and_round_trip(labelled: EvalReport) -> None:
     data = json.loads(json.dumps(labelled.to_json(), allow_nan=False))
     assert list(data) == [
         "format", "source", "executor", "wall_time_s", "scans_per_s", "params", "counts",
-        "accuracy", "precision", "recall", "detection", "table2", "false_positive",
+        "accuracy", "precision", "recall", "detection", "table2", "detection_by_leaf_seen",
+        "table2_leaf_seen", "false_positive",
         "false_positive_rates", "center_error_m", "size_error_m", "timings_ms", "wrong",
         "failed", "records",
     ]  # fmt: skip
     assert data["format"] == "rbcdd-eval/1"
     assert len(data["table2"]) == 20
+    assert data["detection_by_leaf_seen"] == [] and data["table2_leaf_seen"] is None
     assert data["table2"][0] == {"region": "0-30", "band": "1.5-2", "n": 2, "hits": 2, "rate": 1.0}
     assert data["false_positive_rates"]["open"] == {"n": 2, "hits": 1, "rate": 0.5}
     assert data["failed"] == [
@@ -185,6 +187,47 @@ def test_json_keys_and_round_trip(labelled: EvalReport) -> None:
     again = EvalReport.from_json(data)
     assert again.to_json() == labelled.to_json()
     assert "records" not in labelled.to_json(include_records=False)
+
+
+def test_detection_by_how_much_leaf_came_back() -> None:
+    def closed(i: int, seen: float | None, found: bool) -> EvalRecord:
+        t = Truth("closed", True, region="0-30", band="2-2.5", leaf_seen_m=seen)
+        return EvalRecord(i, f"scan{i:02d}", None, t, predicted_closed=found)
+
+    records = [
+        closed(0, 0.03, False),  # 0-0.1: 0 of 2
+        closed(1, 0.08, False),
+        closed(2, 0.15, True),  # 0.1-0.2: 1 of 1
+        closed(3, 0.2, True),  # 0.2-0.35: 2 of 3 (0.2 belongs to the bin it starts)
+        closed(4, 0.3, False),
+        closed(5, 0.34, True),
+        closed(6, 0.85, True),  # 0.7 and more: 1 of 1
+        closed(7, None, False),  # unknown: in no bin, nor in the filtered Table 2
+        EvalRecord(8, "scan08", None, Truth("open", False), predicted_closed=False),
+    ]
+    report = EvalReport(tuple(records))
+    bins = report.detection_by_leaf_seen()
+    assert [(lo, hi) for lo, hi, _ in bins] == [
+        (0.0, 0.1), (0.1, 0.2), (0.2, 0.35), (0.35, 0.5), (0.5, 0.7), (0.7, float("inf"))
+    ]  # fmt: skip
+    assert [(c.n, c.hits) for _, _, c in bins] == [(2, 0), (1, 1), (3, 2), (0, 0), (0, 0), (1, 1)]
+    # Table 2 over doors with at least 0.2 m of leaf seen: scans 3 to 6
+    assert report.table2(0.2)[("0-30", "2-2.5")] == Cell(4, 3)
+    assert report.table2()[("0-30", "2-2.5")] == Cell(8, 4)
+    data = json.loads(json.dumps(report.to_json(), allow_nan=False))
+    assert data["detection_by_leaf_seen"][2] == {
+        "from_m": 0.2, "to_m": 0.35, "n": 3, "hits": 2, "rate": 0.666667
+    }  # fmt: skip
+    assert data["detection_by_leaf_seen"][-1]["to_m"] is None
+    cells = data["table2_leaf_seen"]["cells"]
+    assert data["table2_leaf_seen"]["min_leaf_seen_m"] == 0.2
+    assert next(c for c in cells if c["region"] == "0-30" and c["band"] == "2-2.5")["n"] == 4
+    assert EvalReport.from_json(data).to_json() == report.to_json()
+    text = ev.format_report(report)
+    assert "0.20-0.35        3         2   66.67%" in text
+    assert "0.70+            1         1  100.00%" in text
+    assert "Table 2 over the closed doors with at least 0.20 m of leaf in view" in text
+    assert "width of leaf" not in ev.format_report(EvalReport(tuple(records[-2:])))
 
 
 def test_from_json_refuses_other_data() -> None:

@@ -91,6 +91,58 @@ def test_leaf_shows_between_the_stops() -> None:
     assert side["leaf_visible_width_m"] == pytest.approx(0.87)
 
 
+def test_labelled_render_says_what_each_return_is() -> None:
+    spec = SceneSpec(state="closed", door_width_m=0.9, stop_width_m=0.015, recess_m=0.1)
+    renderer = Renderer(synth.build_scene(spec))
+    pose = _front(1.8)
+    points, labels, hits = renderer.render_labelled(CAM, pose, NoiseModel(), 4)
+    # the same points as render(), with and without noise
+    np.testing.assert_array_equal(points, renderer.render(CAM, pose, NoiseModel(), 4))
+    returned = np.isfinite(points[..., 0])
+    assert np.all((labels == Surface.NONE) == ~returned)
+    assert np.all(np.isnan(hits[~returned]))
+    # the exact hits: the leaf's face 0.1 m behind the wall face (x = 0, wall frame)
+    leaf = labels == Surface.LEAF
+    assert leaf.sum() > 1000
+    np.testing.assert_allclose(hits[leaf][:, 0], 0.1, atol=1e-4)
+    # seen from the front, the whole leaf between the stops came back
+    assert synth.leaf_seen_width(labels, hits) == pytest.approx(0.9 - 2 * 0.015, abs=0.01)
+
+
+def test_leaf_seen_width_shrinks_seen_along_the_wall() -> None:
+    spec = SceneSpec(state="closed", door_width_m=0.9, recess_m=0.15, wall_thickness_m=0.22)
+    renderer = Renderer(synth.build_scene(spec))
+    no_projector = dataclasses.replace(CAM, projector_y_m=0.0)
+    for angle in (90.0, 30.0, 15.0):
+        a = math.radians(angle)
+        x, y = -2.5 * math.sin(a), -2.5 * math.cos(a)  # from the -y side of the door
+        pose = SensorPose(x=x, y=y, z=1.0, heading_deg=math.degrees(math.atan2(-y, -x)))
+        _, labels, hits = renderer.render_labelled(no_projector, pose, EXACT)
+        seen = synth.leaf_seen_width(labels, hits)
+        # the leaf shows between the stops; the ray past the near jamb's front edge (0, -0.45)
+        # meets it 0.15 m deeper, hiding the strip before that (0.21 m at 30 degrees, 0.46 m
+        # at 15); pixel columns fall about 2 cm apart on a leaf seen at 75 degrees
+        near = max(-0.45 + spec.stop_width_m, -0.45 + 0.15 * (-0.45 - y) / -x)
+        assert seen == pytest.approx(0.45 - spec.stop_width_m - near, abs=0.03)
+        # the same as the returned points put back in the wall frame
+        points = renderer.render(no_projector, pose, EXACT)
+        world = pose.body_to_world(points[labels == Surface.LEAF])
+        assert seen == pytest.approx(np.ptp(world[:, 1]), abs=1e-3)
+        # the projector beside the camera shadows a strip beside the same edge too
+        _, labels, hits = renderer.render_labelled(CAM, pose, EXACT)
+        assert synth.leaf_seen_width(labels, hits) <= seen + 1e-6
+
+
+def test_simulated_door_sidecars_say_how_much_leaf_came_back(
+    all_samples: list[synth.Sample],
+) -> None:
+    closed = next(s for s in all_samples if s.label == "closed")
+    wall = next(s for s in all_samples if s.label == "wall")
+    _, side = synth.simulate(closed)
+    assert 0.0 < side["leaf_seen_width_m"] <= closed.scene.door_width_m
+    assert "leaf_seen_width_m" not in synth.simulate(wall)[1]
+
+
 def test_door_center_sensor_is_where_the_leaf_is(all_samples: list[synth.Sample]) -> None:
     closed = [s for s in all_samples if s.label == "closed"]
     picked = [s for s in closed if synth.region_of(s.angle_deg) == "60-120"][::97][:6]
