@@ -31,8 +31,12 @@ SIDES = ("left", "right", "top", "bottom")
 _OCCLUSION_JUMP_PX = 4.0  # range jump, in pixel spacings, that an occluding edge makes
 # a structured-light sensor leaves a shadow (no return) on the far surface beside an occluding
 # edge, where its projector's pattern does not reach; this many (decimated) pixels are looked
-# across a gap of missing returns for the occluder that cast it
+# across a gap of missing returns for the occluder that cast it, or as many as the shadow of an
+# occluder that near can be wide: baseline x (1/range of the occluder - 1/range of the surface)
+# radians (the Kinect's projector sits 7.5 cm beside its camera), up to _SHADOW_MAX_PX
 _SHADOW_PX = 3
+_SHADOW_MAX_PX = 12
+_PROJECTOR_BASELINE_M = 0.075
 _Z = np.array([0.0, 0.0, 1.0])
 
 
@@ -333,10 +337,10 @@ def _shadow_occluders(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Edge pixels next to missing returns whose gap is a shadow cast by an occluder.
 
-    From each pixel flagged in ``gap``, look along the four image axes across at most
-    ``_SHADOW_PX`` missing pixels; if the first return beyond them stands in front of the
-    pixel's plane with a jump in range, the edge is occluded (by that return's surface), not
-    cut by missing data.
+    From each pixel flagged in ``gap``, look along the four image axes across the missing
+    pixels; if the first return beyond them stands in front of the pixel's plane with a jump in
+    range, and the gap is no wider than ``_SHADOW_PX`` or than the projector's shadow of that
+    return could be, the edge is occluded (by that return's surface), not cut by missing data.
 
     Returns
     -------
@@ -354,7 +358,7 @@ def _shadow_occluders(
     p_rng = np.linalg.norm(pts[r, c].astype(np.float64), axis=1)
     for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
         open_ = np.ones(len(todo), bool)  # still inside the gap
-        for k in range(1, _SHADOW_PX + 2):
+        for k in range(1, _SHADOW_MAX_PX + 2):
             r2, c2 = r + dr * k, c + dc * k
             inside = (r2 >= 0) & (r2 < h) & (c2 >= 0) & (c2 < w)
             open_ &= inside
@@ -374,7 +378,10 @@ def _shadow_occluders(
             with np.errstate(divide="ignore", invalid="ignore"):
                 t_plane = -offset[i] / denom
             jump = p_rng[land] - rng_q > _OCCLUSION_JUMP_PX * p_rng[land] * angle
-            front = (t_plane > 0) & (rng_q < t_plane - tol[i]) & jump
+            with np.errstate(divide="ignore"):
+                cast = _PROJECTOR_BASELINE_M * (1.0 / rng_q - 1.0 / p_rng[land]) / angle
+            narrow = (k - 1 <= _SHADOW_PX) | (k - 2 <= cast)
+            front = (t_plane > 0) & (rng_q < t_plane - tol[i]) & jump & narrow
             shadow[i[front]] = True
             d = np.einsum("ij,ij->i", q[front], normal[i[front]]) + offset[i[front]]
             depth[i[front]] = np.fmin(depth[i[front]], d)

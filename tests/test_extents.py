@@ -157,6 +157,40 @@ def test_a_shadow_beside_the_jamb_is_still_an_occluded_edge(
     assert e.clip_reason["left"] == "missing"  # type: ignore[attr-defined]
 
 
+def _shadow_row(occluder_x: float, gap_px: int) -> float | None:
+    """One image row: an occluder face at ``occluder_x`` on the first 10 pixels, then
+    ``gap_px`` pixels with no return, then a leaf at x = 3 m: how far in front of the leaf
+    the occluder across the gap stands, or None when its edge is not taken as occluded."""
+    from rbcdd.extents import _shadow_occluders
+
+    angle = 3.0 / 525.0  # one decimated pixel of the Kinect
+    w = 10 + gap_px + 10
+    rays = np.stack([np.ones(w), (np.arange(w) - w / 2) * angle, np.zeros(w)], axis=1)
+    x = np.where(np.arange(w) < 10, occluder_x, 3.0)
+    pts = (rays * (x / rays[:, 0])[:, None])[None].astype(np.float32)
+    valid = np.ones((1, w), bool)
+    valid[0, 10 : 10 + gap_px] = False
+    pts[~valid] = np.nan
+    first = 10 + gap_px
+    shadow, depth = _shadow_occluders(
+        pts, valid, np.array([0]), np.array([first]), np.array([[-1.0, 0.0, 0.0]]),
+        np.array([3.0]), np.array([0.01]), np.array([True]), angle,
+    )  # fmt: skip
+    return float(depth[0]) if shadow[0] else None
+
+
+def test_a_near_occluders_wider_shadow_is_still_an_occluded_edge() -> None:
+    # an occluder 1.5 m away before a leaf at 3 m: the projector, 7.5 cm beside the camera,
+    # leaves 0.075 (1/1.5 - 1/3) rad = 4.4 decimated pixels of the leaf unlit
+    assert _shadow_row(1.5, 2) == pytest.approx(1.5, abs=1e-3)
+    assert _shadow_row(1.5, 5) == pytest.approx(1.5, abs=1e-3)
+    assert _shadow_row(1.5, 9) is None  # wider than any shadow it casts: missing data
+    # an occluder just in front of the leaf casts a shadow under a pixel: only the fixed
+    # allowance for dropouts beside the edge holds
+    assert _shadow_row(2.8, 3) == pytest.approx(0.2, abs=1e-3)
+    assert _shadow_row(2.8, 5) is None
+
+
 def test_every_method_gives_a_box_per_plane() -> None:
     pts = render(wall_with_door(), robot_at(2.5, 90.0), 0.0)
     for method in ("aabb", "obb", "hull_rect"):
