@@ -416,18 +416,37 @@ def jamb_reveal(
     ``(depth, gap, span)``: the reveal's front (the wall face) in front of the plane, its
     distance beyond the edge and its height span, metres; None when there is no such strip.
     """
+    return _reveal_in(_reveal_zone(points, e, params, noise_m), e, sign, params)
+
+
+def _reveal_zone(
+    points: np.ndarray, e: Extent, params: RuleParams, noise_m: float
+) -> tuple[np.ndarray, float, float]:
+    """The returns where either edge's reveal can be, in the box's coordinates (width, height,
+    depth in front): beside the plane at its height, at a frame's depth in front of it; with the
+    depth band's limits."""
     half = e.size / 2
     d_lo = max(0.5 * params.recess_min_m, _REVEAL_NOISE_FACTOR * noise_m, _REVEAL_BIN_M)
     d_hi = params.recess_max_m + _CASING_PROUD_M
-    rel = (points - e.center) @ e.axes
-    a = rel[:, 0] * sign - half[0]
-    sel = (
-        (a >= -2 * _EDGE_SLACK_M)
-        & (a <= params.max_gap_m)
-        & (np.abs(rel[:, 1]) <= half[1])
-        & (rel[:, 2] >= d_lo)
-        & (rel[:, 2] <= d_hi)
+    depth = points @ e.axes[:, 2]
+    base = float(e.center @ e.axes[:, 2])
+    near = points[(depth >= base + d_lo) & (depth <= base + d_hi)]
+    rel = (near - e.center) @ e.axes
+    keep = (
+        (np.abs(rel[:, 1]) <= half[1])
+        & (np.abs(rel[:, 0]) >= half[0] - 2 * _EDGE_SLACK_M)
+        & (np.abs(rel[:, 0]) <= half[0] + params.max_gap_m)
     )
+    return rel[keep], d_lo, d_hi
+
+
+def _reveal_in(
+    zone: tuple[np.ndarray, float, float], e: Extent, sign: int, params: RuleParams
+) -> tuple[float, float, float] | None:
+    """:func:`jamb_reveal` from the returns of :func:`_reveal_zone`."""
+    rel, d_lo, d_hi = zone
+    a = rel[:, 0] * sign - e.size[0] / 2
+    sel = (a >= -2 * _EDGE_SLACK_M) & (a <= params.max_gap_m)
     if int(sel.sum()) < _EXTENSION_MIN_POINTS:
         return None
     a_sel, b_sel, d_sel = a[sel], rel[sel, 1], rel[sel, 2]
@@ -574,11 +593,20 @@ def _evaluate(
     # seen along the wall, the far wall gives no return at all, and the jamb's reveal, which
     # faces the sensor, holds too few pixels for a plane of its own (its returns join the
     # planes around it): the returns themselves show it standing at the edge
+    # (not looked for beside a plane that fails rule 1 itself or is wider than any door: it
+    # fails whatever bears it)
+    zone: tuple[np.ndarray, float, float] | None = None
+    hopeless = (
+        _angle_from_x(door.normal) > params.parallel_tol_deg
+        or e.size[0] > params.door_width_m + params.width_tol_m
+    )
     for sign in (1, -1):
         cur = best[sign]
-        if cur is not None and cur[2] >= params.min_support_m:
+        if hopeless or (cur is not None and cur[2] >= params.min_support_m):
             continue
-        reveal = jamb_reveal(seen, e, sign, params, door.threshold)
+        if zone is None:
+            zone = _reveal_zone(seen, e, params, door.threshold)
+        reveal = _reveal_in(zone, e, sign, params)
         if reveal is not None and (cur is None or reveal[2] >= params.min_support_m):
             best[sign] = (*reveal, _REVEAL_ID)
     # seen along the wall, the near-side wall may be too oblique to give a plane at all; what

@@ -166,8 +166,13 @@ def test_the_wall_beyond_the_door_supports_it_in_one_plane_when_unsegmented(
     door = d.doors[0]
     # both sides are borne by the near wall's plane: beyond the door only by its returns
     assert door.wall_left == door.wall_right
-    # without those returns the far side has no support and the same scan is missed
+    # without those returns (and without the far jamb's reveal, whose returns are still there
+    # and would bear that side on their own) the far side has no support: the scan is missed
     monkeypatch.setattr(rules, "wall_extensions", lambda free, walls: {})
+    by_reveal = _far_wall_unsegmented(base, xy[1]).decision
+    assert by_reveal.closed_door
+    assert "the jamb's reveal" in by_reveal.doors[0].checks[1].detail
+    monkeypatch.setattr(rules, "_reveal_in", lambda zone, e, sign, params: None)
     missed = _far_wall_unsegmented(base, xy[1]).decision
     assert not missed.closed_door
     assert "between_walls" in missed.reason
