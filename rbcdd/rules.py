@@ -711,6 +711,11 @@ def _evaluate(
         w_hi += max(found[1], hidden) + _EDGE_SLACK_M
         if _is_wall_face(occ, found[0], params):  # the wall's own edge hides the strip
             w_hidden += _occluded_strip(e, sign, found[0])
+    if e.clipped.get("left") and e.clipped.get("right"):
+        # a strip cut on both sides is bounded by nothing seen: what it belongs to could be
+        # anything (the face of a swung leaf seen along the wall gives such strips); only the
+        # far edge in view, where the jamb stands, says the near one is the door's, hidden
+        w_hidden = 0.0
     h_lo = float(e.size[1])
     h_hi = h_lo
     if e.clipped.get("top"):

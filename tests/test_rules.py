@@ -254,6 +254,33 @@ def test_a_leaf_mostly_hidden_by_the_jamb_is_asked_only_for_what_can_be_seen(
     assert "less than 0.35 m seen" in missed.reason
 
 
+def test_a_strip_cut_on_both_sides_is_not_excused_what_a_jamb_hides() -> None:
+    import dataclasses
+
+    from rbcdd.extents import ExtentsResult
+    from rbcdd.rules import decide
+
+    res = _grazing_door()
+    door = res.decision.doors[0]
+    e = res.extents.extents[door.plane_id]
+    cut = [side for side in ("left", "right") if e.clipped[side]]
+    assert len(cut) == 1  # the far edge, where the jamb stands, is in view
+    # the same strip with its far edge cut as well (as the face of a leaf swung open, seen
+    # along the wall, is): nothing seen bounds it, so the hidden strip is not excused
+    far = "left" if cut == ["right"] else "right"
+    both = dataclasses.replace(
+        e,
+        clipped={**e.clipped, far: True},
+        clip_reason={**e.clip_reason, far: "occluded"},
+    )
+    boxes = tuple(both if x.plane_id == e.plane_id else x for x in res.extents.extents)
+    ext = ExtentsResult(boxes, res.extents.method)
+    d = decide(res.normals, res.planes, ext, Params().rules)
+    width = next(k for k in d.candidates if k.plane_id == door.plane_id).checks[3]
+    assert width.name == "width" and not width.passed
+    assert "less than 0.35 m seen" in width.detail
+
+
 def test_the_seen_share_excuses_what_must_be_hidden_down_to_a_floor() -> None:
     from rbcdd.rules import _MIN_SEEN_M, _interval_check
 
