@@ -370,7 +370,10 @@ def _shadow_occluders(
             land = np.flatnonzero(open_ & ok)
             open_ &= ~ok
             if not len(land):
+                if not open_.any():
+                    break  # every look has landed or left the image
                 continue
+            more = bool(open_.any())
             i = todo[land]
             q = pts[r2c[land], c2c[land]].astype(np.float64)
             rng_q = np.linalg.norm(q, axis=1)
@@ -385,6 +388,8 @@ def _shadow_occluders(
             shadow[i[front]] = True
             d = np.einsum("ij,ij->i", q[front], normal[i[front]]) + offset[i[front]]
             depth[i[front]] = np.fmin(depth[i[front]], d)
+            if not more:
+                break
     return shadow, depth
 
 
