@@ -71,10 +71,15 @@ def test_eval_folder_prints_tables_and_writes_json_and_plot(
     data = json.loads(out.read_text())
     assert list(data) == [
         "format", "source", "executor", "wall_time_s", "scans_per_s", "params", "counts",
-        "accuracy", "precision", "recall", "detection", "table2", "false_positive",
-        "false_positive_rates", "center_error_m", "size_error_m", "timings_ms", "wrong",
-        "failed", "records",
+        "accuracy", "precision", "recall", "detection", "table2", "detection_by_leaf_seen",
+        "table2_leaf_seen", "false_positive", "false_positive_rates", "center_error_m",
+        "size_error_m", "timings_ms", "wrong", "failed", "records",
     ]  # fmt: skip
+    # the written sidecars carry how much leaf came back, and the report uses it
+    closed = [r for r in data["records"] if r["label"] == "closed"]
+    assert closed and all(r["leaf_seen_width_m"] > 0 for r in closed)
+    assert sum(b["n"] for b in data["detection_by_leaf_seen"]) == len(closed)
+    assert "Closed-door detection by the width of leaf that came back" in captured.out
     assert data["source"] == {
         "kind": "files",
         "paths": [str(protocol_dir)],
