@@ -679,9 +679,14 @@ def segment_planes(normals: NormalsResult, params: SegmentParams) -> SegmentResu
             labels, n_merged = _merge(pts, labels, _grid_touching_pairs(labels), params)
             labels, _ = _relabel(labels, params.min_region_size)
         if params.facing_layers:
-            labels, _ = _facing_layers_grid(
+            labels, n_layers = _facing_layers_grid(
                 normals.points.astype(np.float64), labels, valid, params
             )
+            if params.merge_coplanar and n_layers:
+                # a layer gathered from the left-over points may continue a region beside it
+                # (the leaf's strip above and below a band the normals blended)
+                labels, more = _merge(pts, labels, _grid_touching_pairs(labels), params)
+                n_merged += more
     elif params.mode == "fast" and params.merge_coplanar and len(a):
         la, lb = labels[a], labels[b]
         diff = (la != lb) & (la >= 0) & (lb >= 0)

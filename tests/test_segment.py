@@ -331,3 +331,35 @@ def test_otsu_splits_two_layers_between_them() -> None:
     values = np.concatenate([np.full(100, 0.0), np.full(50, 0.1)])
     assert 0.0 < _otsu(values) <= 0.1
     assert _otsu(np.full(5, 2.0)) == _otsu_with_numpy(np.full(5, 2.0))
+
+
+def test_a_facing_layer_that_continues_a_region_is_merged_with_it(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from rbcdd import segment
+
+    normals = _normals()
+    split: dict[str, np.ndarray] = {}
+
+    def facing(
+        pts: np.ndarray, labels: np.ndarray, valid: np.ndarray, params: SegmentParams
+    ) -> tuple[np.ndarray, int]:
+        # as if the upper half of the largest region had been left out by region growing and
+        # gathered as a facing layer of its own
+        big = int(np.argmax(np.bincount(labels[labels >= 0].ravel())))
+        rows = np.nonzero((labels == big).any(axis=1))[0]
+        out = labels.copy()
+        upper = np.zeros(labels.shape, dtype=bool)
+        upper[rows[: len(rows) // 2]] = True
+        split["upper"], split["lower"] = upper & (labels == big), ~upper & (labels == big)
+        out[split["upper"]] = int(labels.max()) + 1
+        return out, 1
+
+    monkeypatch.setattr(segment, "_facing_layers_grid", facing)
+    res = segment_planes(normals, SegmentParams())
+    # the layer joined the region it continues: one label over both halves
+    assert len(np.unique(res.labels[split["upper"] | split["lower"]])) == 1
+    # and without the second merge it would have stayed apart
+    monkeypatch.setattr(segment, "_merge", lambda pts, labels, pairs, params: (labels, 0))
+    res = segment_planes(normals, SegmentParams())
+    assert len(np.unique(res.labels[split["upper"] | split["lower"]])) > 1
