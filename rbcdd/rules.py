@@ -8,14 +8,17 @@ METHOD.md's rules, in the aligned frame (walls facing the robot parallel to the 
    ``max_gap_m`` of each vertical edge, at the door's height, over at least ``min_support_m``
    (one plane spanning the door above it, or two planes, alike; beyond the door, returns
    segmentation left out count when they lie on the plane of the wall that reaches the other
-   edge);
+   edge; a jamb facing the sensor counts, as a plane or, when it gave none, as the returns of
+   its reveal beside the edge, running from the leaf to a frame's depth);
 3. **recess**: the door lies behind the wall face by a frame depth in
    [``recess_min_m``, ``recess_max_m``], on both sides;
 4. **width** and **height**: within a tolerance of the nominal 0.9 m x 2.0 m. A side that the
    extents stage found clipped (image border, missing data, an occluding jamb) makes the
    measurement a lower bound: the rule then asks whether the interval of sizes consistent
    with what was seen (up to the wall's edge where a wall bounds it, unbounded otherwise)
-   meets the tolerance band. Two checks complete it: the plane must fill its box (*fill*), and a
+   meets the tolerance band, and at least ``min_seen_fraction`` of the smallest door must be in
+   view, less the strip the wall's own edge must hide when the far edge is seen (down to
+   ``_MIN_SEEN_M``). Two checks complete it: the plane must fill its box (*fill*), and a
    measured bottom edge must meet the floor (*on_floor*: a hinged door stands on it; niches,
    shelves and windows do not), as must one hidden by the wall face itself (a sill) once the
    strip such an edge can hide is allowed for.
