@@ -17,7 +17,10 @@ under ``curvature``.
 Then two repairs of what the method's parameters do to real depth data (METHOD.md):
 ``split_layers`` splits a region holding two parallel layers (a recess the per-pixel test
 could not separate under noise), and ``merge_coplanar`` merges touching coplanar regions that
-depth quantization broke apart. Regions smaller than ``min_region_size`` are dropped.
+depth quantization broke apart. A third, ``facing_layers``, gathers the obliquely seen points
+no region took into layers of constant depth along the aligned x axis; the coplanar merge runs
+again after it, since such a layer often continues a region beside it. Regions smaller than
+``min_region_size`` are dropped.
 """
 
 from __future__ import annotations
