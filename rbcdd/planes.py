@@ -389,6 +389,20 @@ def _grow_back(
 
 
 @njit(cache=True)
+def _dilate_rows(mask: np.ndarray, reach: int) -> np.ndarray:
+    """(h, w) bool: cells with a True of ``mask`` within ``reach`` cells along their row."""
+    h, w = mask.shape
+    out = np.zeros((h, w), dtype=np.bool_)
+    run = np.zeros(w + 1, dtype=np.int64)
+    for a in range(h):
+        for b in range(w):
+            run[b + 1] = run[b] + mask[a, b]
+        for b in range(w):
+            out[a, b] = run[min(b + reach + 1, w)] - run[max(b - reach, 0)] > 0
+    return out
+
+
+@njit(cache=True)
 def _grow_back_kernel(
     points: np.ndarray,
     valid: np.ndarray,
@@ -438,20 +452,7 @@ def _grow_back_kernel(
         if n_own == 0 or n_claim == 0:
             continue
         # own points within reach along each row, then along each column (a square dilation)
-        row_near = np.zeros((bh, bw), dtype=np.bool_)
-        run = np.zeros(bw + 1, dtype=np.int64)
-        for a in range(bh):
-            for b in range(bw):
-                run[b + 1] = run[b] + own[a, b]
-            for b in range(bw):
-                row_near[a, b] = run[min(b + reach + 1, bw)] - run[max(b - reach, 0)] > 0
-        near = np.zeros((bh, bw), dtype=np.bool_)
-        col = np.zeros(bh + 1, dtype=np.int64)
-        for b in range(bw):
-            for a in range(bh):
-                col[a + 1] = col[a] + row_near[a, b]
-            for a in range(bh):
-                near[a, b] = col[min(a + reach + 1, bh)] - col[max(a - reach, 0)] > 0
+        near = _dilate_rows(_dilate_rows(own, reach).T, reach).T
         # flood from the plane's points through the claimable points near it
         stack = np.empty(bh * bw, dtype=np.int64)
         top = 0

@@ -209,10 +209,15 @@ def _floor_under(floor: Plane | None, e: Extent) -> float | None:
     return float(-(floor.offset + n[0] * e.center[0] + n[1] * e.center[1]) / n[2])
 
 
+def _face_tol(recess: float) -> float:
+    """How far (m) an occluder's depth may be from ``recess`` for it to be the wall face."""
+    return max(_SILL_TOL_M, _SILL_TOL_FRACTION * recess)
+
+
 def _is_wall_face(occluder_depth: float, recess: float, params: RuleParams) -> bool:
     """Is an occluder ``occluder_depth`` (m) in front of the plane the edge of a wall that
     stands ``recess`` (m) in front of it, at a frame's depth (or of a casing proud of it)?"""
-    tol = max(_SILL_TOL_M, _SILL_TOL_FRACTION * recess)
+    tol = _face_tol(recess)
     return (
         math.isfinite(occluder_depth)
         and params.recess_min_m <= recess <= params.recess_max_m
@@ -769,7 +774,7 @@ def _evaluate(
         and floor_z is not None
         and value3 is not None
         and math.isfinite(depth_bottom)
-        and abs(depth_bottom - value3) <= max(_SILL_TOL_M, _SILL_TOL_FRACTION * value3)
+        and abs(depth_bottom - value3) <= _face_tol(value3)
     )
     if sill:
         assert floor_z is not None
