@@ -31,6 +31,9 @@ _EVAL_POINTS = 800
 _BATCH = 16
 _CONFIDENCE_LOG = float(np.log(1e-3))
 _MAX_ADAPTIVE_M = 0.12
+# planes whose normals are within this angle are parallel layers for the grow-back: between two
+# set further apart than the inlier distance, a point goes to the nearer
+_PARALLEL_COS = math.cos(math.radians(10.0))
 
 
 @dataclass(frozen=True)
@@ -356,7 +359,11 @@ def _grow_back(
     A point is claimable when it is unlabelled or belongs to a smaller plane, lies within the
     plane's inlier distance, is within ``reach`` pixels of the plane's points and is connected
     to them through claimable points. This re-attaches the band the normal window blurred at
-    an edge, and takes back the thin tilted planes RANSAC fitted to that band.
+    an edge, and takes back the thin tilted planes RANSAC fitted to that band. Between two
+    parallel planes (normals within 10°) further apart than the inlier distance (the wall and
+    the leaf recessed behind it, whose noisy returns overlap in depth in far scans) a point is
+    claimable, whichever plane is larger, only when its 3 x 3 neighbourhood lies nearer the
+    claiming plane on average.
     """
     if not planes or reach <= 0:
         return labels
@@ -403,6 +410,24 @@ def _dilate_rows(mask: np.ndarray, reach: int) -> np.ndarray:
 
 
 @njit(cache=True)
+def _local_mean(
+    points: np.ndarray, valid: np.ndarray, r: int, c: int
+) -> tuple[float, float, float]:
+    """Mean of the valid points in the 3 x 3 neighbourhood of grid cell (r, c)."""
+    h, w = valid.shape
+    sx = sy = sz = 0.0
+    k = 0
+    for a in range(max(r - 1, 0), min(r + 2, h)):
+        for b in range(max(c - 1, 0), min(c + 2, w)):
+            if valid[a, b]:
+                sx += points[a, b, 0]
+                sy += points[a, b, 1]
+                sz += points[a, b, 2]
+                k += 1
+    return sx / k, sy / k, sz / k
+
+
+@njit(cache=True)
 def _grow_back_kernel(
     points: np.ndarray,
     valid: np.ndarray,
@@ -421,8 +446,12 @@ def _grow_back_kernel(
     ``reach`` (chessboard) of its own points, reached from them by 8-connected steps.
     """
     size_of = np.zeros(out.max() + 2, dtype=np.int64)  # plane id -> inliers, for "smaller"
+    normal_of = np.zeros((out.max() + 2, 3))  # plane id -> normal and offset
+    offset_of = np.zeros(out.max() + 2)
     for i in range(ids.shape[0]):
         size_of[ids[i]] = sizes[i]
+        normal_of[ids[i]] = normals[i]
+        offset_of[ids[i]] = offsets[i]
     for i in range(ids.shape[0]):
         r0, r1, c0, c1 = boxes[i, 0], boxes[i, 1], boxes[i, 2], boxes[i, 3]
         bh, bw = r1 - r0, c1 - c0
@@ -440,13 +469,30 @@ def _grow_back_kernel(
                 if lab == pid:
                     own[a, b] = True
                     n_own += 1
-                elif valid[r0 + a, c0 + b] and (lab < 0 or size_of[lab] < size):
+                elif valid[r0 + a, c0 + b]:
                     x, y, z = (
                         points[r0 + a, c0 + b, 0],
                         points[r0 + a, c0 + b, 1],
                         points[r0 + a, c0 + b, 2],
                     )
-                    if abs(x * nx + y * ny + z * nz + off) < thr:
+                    s = x * nx + y * ny + z * nz + off
+                    if abs(s) >= thr:
+                        continue
+                    ok = lab < 0 or size_of[lab] < size
+                    if lab >= 0:
+                        m = normal_of[lab]
+                        if abs(m[0] * nx + m[1] * ny + m[2] * nz) > _PARALLEL_COS:
+                            s_own = x * m[0] + y * m[1] + z * m[2] + offset_of[lab]
+                            if abs(s - s_own) > thr:
+                                # two parallel layers further apart than the inlier distance
+                                # (a wall and the leaf recessed behind it): the nearer takes
+                                # it, judged on the mean of its 3 x 3 neighbourhood, as one
+                                # return's noise can carry it nearer the other layer
+                                mx, my, mz = _local_mean(points, valid, r0 + a, c0 + b)
+                                ok = abs(mx * nx + my * ny + mz * nz + off) < abs(
+                                    mx * m[0] + my * m[1] + mz * m[2] + offset_of[lab]
+                                )
+                    if ok:
                         claim[a, b] = True
                         n_claim += 1
         if n_own == 0 or n_claim == 0:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -11,6 +13,7 @@ from rbcdd.align import align
 from rbcdd.normals import NormalsResult, estimate_normals
 from rbcdd.params import AlignParams, NormalParams, PlaneParams, SegmentParams
 from rbcdd.planes import (
+    Plane,
     _best_oriented,
     _count_inliers,
     _grow_back,
@@ -165,6 +168,17 @@ def _grow_back_with_ndimage(
     h, w = labels.shape
     sizes = np.array([p.n_points for p in planes])
     objects = ndimage.find_objects(labels + 1, max_label=len(planes))
+    # mean of the valid points of each 3 x 3 neighbourhood
+    box = np.ones((3, 3))
+    filled = np.where(valid[..., None], np.nan_to_num(points), 0.0)
+    count = ndimage.correlate(valid.astype(float), box, mode="constant")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        local = (
+            np.stack(
+                [ndimage.correlate(filled[..., k], box, mode="constant") for k in range(3)], axis=-1
+            )
+            / count[..., None]
+        )
     for p in planes:
         sl = objects[p.id]
         if sl is None:
@@ -176,7 +190,23 @@ def _grow_back_with_ndimage(
         with np.errstate(invalid="ignore"):
             on_plane = np.abs(points[r0:r1, c0:c1] @ p.normal + p.offset) < p.threshold
         smaller = np.where(block >= 0, sizes[np.maximum(block, 0)] < p.n_points, True)
-        claim = valid[r0:r1, c0:c1] & on_plane & smaller & ~own
+        # between parallel planes set further apart than the inlier distance, the nearer takes it
+        other_n = np.array([q.normal for q in planes])[np.maximum(block, 0)]
+        other_off = np.array([q.offset for q in planes])[np.maximum(block, 0)]
+        with np.errstate(invalid="ignore"):
+            s_this = points[r0:r1, c0:c1] @ p.normal + p.offset
+            s_own = np.einsum("ijk,ijk->ij", points[r0:r1, c0:c1], other_n) + other_off
+            m = local[r0:r1, c0:c1]
+            nearer = np.abs(m @ p.normal + p.offset) < np.abs(
+                np.einsum("ijk,ijk->ij", m, other_n) + other_off
+            )
+        layers = (
+            (block >= 0)
+            & (np.abs(other_n @ p.normal) > math.cos(math.radians(10.0)))
+            & (np.abs(s_this - s_own) > p.threshold)
+        )
+        allowed = np.where(layers, nearer, smaller)
+        claim = valid[r0:r1, c0:c1] & on_plane & allowed & ~own
         if not own.any() or not claim.any():
             continue
         near = ndimage.distance_transform_cdt(~own, metric="chessboard") <= reach
@@ -231,3 +261,27 @@ def test_label_sums_count_and_add_each_labels_points() -> None:
     for k in range(4):
         assert counts[k] == (flat == k).sum()
         np.testing.assert_array_equal(sums[k] / counts[k], pts[flat == k].mean(axis=0))
+
+
+def test_grow_back_leaves_a_parallel_layer_its_own_points() -> None:
+    # a recessed leaf (x = 3.06, the larger plane) beside the wall face (x = 3.00): in a far,
+    # noisy scan the inlier distance (5 cm) spans both layers, and single returns of the wall
+    # come nearer the leaf (x = 3.04). They stay on the wall, or go back to it when the leaf
+    # had them, as their neighbourhoods lie on the wall.
+    h, w = 20, 40
+    x = np.where(np.arange(w) < 16, 3.00, 3.06)[None, :].repeat(h, 0)
+    strays = [(5, 12), (12, 10)]  # in the wall, taken by the leaf
+    beside = (8, 15)  # on the wall's edge next to the leaf
+    for rc in [*strays, beside]:
+        x[rc] = 3.04
+    rows, cols = np.mgrid[0:h, 0:w]
+    pts = np.stack([x, cols * 0.02, rows * 0.02], axis=-1).astype(np.float64)
+    labels = np.where(cols < 16, 1, 0).astype(np.int32)
+    for rc in strays:
+        labels[rc] = 0
+    n = np.array([-1.0, 0.0, 0.0])
+    leaf = Plane(0, 0, n, 3.06, np.zeros(3), int((labels == 0).sum()), 0.01, 0.05)
+    wall = Plane(1, 1, n, 3.00, np.zeros(3), int((labels == 1).sum()), 0.01, 0.05)
+    out = _grow_back(pts, np.ones((h, w), bool), labels, [leaf, wall], reach=6)
+    want = np.where(cols < 16, 1, 0)
+    np.testing.assert_array_equal(out, want)
