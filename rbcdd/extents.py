@@ -17,7 +17,9 @@ a lower bound of the true extent, not a measurement.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 from numba import njit
@@ -55,7 +57,8 @@ class Extent:
     clip_reason : side -> "border", "missing", "occluded" or "".
     fill : share of the box's face (in cells of a few point spacings) that holds points: near
         1 for a surface, small for a sliver of points that only spans the box (a blended edge);
-        0 when an empty band crosses the whole width (pieces seen between shelf boards).
+        0 when an empty band crosses the whole width and nothing in front hides it (pieces of
+        surfaces seen through an opening, or above and below one).
     occluder_depth : side -> how far in front of the plane the occluder of that side stands
         (median, m; NaN when nothing occludes it).
     occluded_length : side -> length of the occluded stretch of that edge (m).
@@ -474,8 +477,17 @@ def _fill(
     axes: np.ndarray,
     size: np.ndarray,
     pixel_angle: float | None,
+    seen_through: Callable[[tuple[float, float], float], bool] | None = None,
 ) -> float:
-    """Share of the box face covered by points, on cells of 2.5 point spacings."""
+    """Share of the box face covered by points, on cells of 2.5 point spacings.
+
+    0 for a sliver that only spans its box, and for a surface cut across its whole width by
+    an empty band between well-filled rows (:func:`_fill_kernel`) that the sensor saw through:
+    ``seen_through((b_lo, b_hi), expected)`` for the band between heights ``b_lo`` and
+    ``b_hi`` (m above the box's bottom edge), from which ``expected`` returns would have come
+    (None: every such band is a cut). A band hidden by something in front (a table top before
+    a leaf) or with no returns (glass, grazing incidence) does not cut the surface.
+    """
     if len(pts) == 0 or size[0] <= 0 or size[1] <= 0:
         return 0.0
     if pixel_angle is not None:
@@ -486,24 +498,38 @@ def _fill(
     ab = (pts - center) @ axes[:, :2] + size[:2] / 2
     nx = max(1, int(np.ceil(size[0] / cell)))
     ny = max(1, int(np.ceil(size[1] / cell)))
-    return _fill_kernel(ab, cell, nx, ny)
+    fill, gap_lo, gap_hi = _fill_kernel(ab, cell, nx, ny)
+    if gap_lo < 0:
+        return fill
+    per_cell = len(pts) / max(fill * nx * ny, 1.0)
+    expected = per_cell * nx * (gap_hi - gap_lo + 1)
+    if seen_through is None or seen_through((gap_lo * cell, (gap_hi + 1) * cell), expected):
+        return 0.0
+    return fill
 
 
 _GAP_ROW = 0.1  # a row with less of its cells occupied is a gap across the surface
 _FULL_ROW = 0.5  # ... when it lies between two rows with at least this share occupied
+_THROUGH_SHARE = 0.5  # of a gap's expected returns that must come from behind it for a cut
 
 
 @njit(cache=True)
-def _fill_kernel(ab: np.ndarray, cell: float, nx: int, ny: int) -> float:
-    """:func:`_fill` from the points' face coordinates ``ab`` (M, 2), metres from a corner."""
+def _fill_kernel(ab: np.ndarray, cell: float, nx: int, ny: int) -> tuple[float, int, int]:
+    """:func:`_fill` from the points' face coordinates ``ab`` (M, 2), metres from a corner.
+
+    Returns ``(fill, gap_lo, gap_hi)``: the occupied share of the ``ny`` x ``nx`` cells (0 when
+    no row holds even ``_GAP_ROW`` of its cells: a sliver), and the first and last rows of the
+    gaps across the surface (-1, -1 for none).
+    """
     occupied = np.zeros((ny, nx), dtype=np.bool_)
     for i in range(ab.shape[0]):
         ix = min(max(int(ab[i, 0] / cell), 0), nx - 1)
         iy = min(max(int(ab[i, 1] / cell), 0), ny - 1)
         occupied[iy, ix] = True
-    # a surface cut across its whole width (shelf boards before a wall) is not one surface:
-    # a row that holds (almost) no points between two well-filled rows makes the fill 0 (the
-    # sparse rows where a slanted border or a tilted box cuts the plane's ends do not count)
+    # a surface cut across its whole width (seen through a gap, or pieces of two surfaces in
+    # one plane) is not one surface: a row that holds (almost) no points between two
+    # well-filled rows is a gap (the sparse rows where a slanted border or a tilted box cuts
+    # the plane's ends do not count)
     total = 0
     any_row = False
     first, last = -1, -1
@@ -519,15 +545,47 @@ def _fill_kernel(ab: np.ndarray, cell: float, nx: int, ny: int) -> float:
                 first = r
             last = r
     if ny >= 4 and not any_row:
-        return 0.0
+        return 0.0, -1, -1
+    gap_lo, gap_hi = -1, -1
     if ny >= 4 and first >= 0:
         for r in range(first, last + 1):
             count = 0
             for c in range(nx):
                 count += occupied[r, c]
             if not count / nx >= _GAP_ROW:
-                return 0.0
-    return total / (nx * ny)
+                if gap_lo < 0:
+                    gap_lo = r
+                gap_hi = r
+    return total / (nx * ny), gap_lo, gap_hi
+
+
+def _band_seen_through(
+    normals: NormalsResult,
+    plane: Plane,
+    center: np.ndarray,
+    axes: np.ndarray,
+    size: np.ndarray,
+    band: tuple[float, float],
+    expected: float,
+) -> bool:
+    """Whether the sensor saw through a band across a plane's box: the plane has an opening.
+
+    The band spans the box's width between heights ``band`` (m above its bottom edge). The
+    returns whose rays cross the plane inside the band and come from behind it must be at
+    least ``_THROUGH_SHARE`` of the ``expected`` returns from the band (pieces of a wall above
+    and below an opening, surfaces seen past shelf boards' gaps).
+    """
+    q = normals.points[normals.valid].astype(np.float64)
+    rng = np.sqrt(np.einsum("ij,ij->i", q, q))
+    denom = (q @ plane.normal) / np.maximum(rng, 1e-9)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = -plane.offset / denom
+    ok = np.isfinite(t) & (t > 0)
+    hit = q[ok] * (t[ok] / rng[ok])[:, None]
+    ab = (hit - center) @ axes[:, :2] + size[:2] / 2
+    inside = (ab[:, 0] >= 0) & (ab[:, 0] <= size[0]) & (ab[:, 1] >= band[0]) & (ab[:, 1] <= band[1])
+    behind = int(np.count_nonzero(inside & (rng[ok] > t[ok] + 2.0 * plane.threshold)))
+    return behind >= max(_THROUGH_SHARE * expected, 3.0)
 
 
 def measure_extents(
@@ -551,7 +609,8 @@ def measure_extents(
     for p in planes.planes:
         on = pts[order[bounds[p.id] : bounds[p.id + 1]]]
         boxes.append(box_of(on, p, params.method))
-        fills.append(_fill(on, *boxes[-1], angle))
+        through = partial(_band_seen_through, normals, p, *boxes[-1])
+        fills.append(_fill(on, *boxes[-1], angle, through))
     if normals.organized:
         clips = _clipping(normals, planes, boxes, params.clip_fraction)
     else:

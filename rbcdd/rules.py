@@ -11,7 +11,9 @@ METHOD.md's rules, in the aligned frame (walls facing the robot parallel to the 
    edge; a jamb facing the sensor counts, as a plane or, when it gave none, as the returns of
    its reveal beside the edge, running from the leaf to a frame's depth);
 3. **recess**: the door lies behind the wall face by a frame depth in
-   [``recess_min_m``, ``recess_max_m``], on both sides;
+   [``recess_min_m``, ``recess_max_m``], on both sides, and no wall beside it (within
+   ``max_gap_m``, over ``min_support_m`` of its height) stands level with it or behind it: the
+   back of an open bookcase, framed by its sides, stands in front of the wall behind;
 4. **width** and **height**: within a tolerance of the nominal 0.9 m x 2.0 m. A side that the
    extents stage found clipped (image border, missing data, an occluding jamb) makes the
    measurement a lower bound: the rule then asks whether the interval of sizes consistent
@@ -366,6 +368,33 @@ def _side_span(
     return float(av.min()), float(av.max())
 
 
+def _wall_behind(wall_pts: np.ndarray, e: Extent, params: RuleParams) -> tuple[float, float] | None:
+    """``(depth, gap)`` of a wall's points beside either vertical edge of the box ``e`` when
+    they stand level with its plane or behind it (median depth in front of it <= 0, m) and
+    bear at least ``min_support_m`` of its height within ``max_gap_m`` of the edge; else None.
+
+    Measured on the points beside the edge, not by extending the wall's plane to the box, as
+    a small wall piece's fitted tilt carries far.
+    """
+    rel = (wall_pts - e.center) @ e.axes
+    half = e.size / 2
+    in_height = np.abs(rel[:, 1]) <= half[1]
+    out: tuple[float, float] | None = None
+    for sign in (1, -1):
+        a = rel[:, 0] * sign - half[0]
+        sel = in_height & (a >= -_EDGE_SLACK_M) & (a <= params.max_gap_m)
+        if sel.sum() < _EXTENSION_MIN_POINTS:
+            continue
+        depth = float(np.median(rel[sel, 2]))
+        b = rel[sel, 1]
+        if depth > 0 or float(b.max() - b.min()) < params.min_support_m:
+            continue
+        gap = max(0.0, float(a[sel].min()))
+        if out is None or gap < out[1]:
+            out = (depth, gap)
+    return out
+
+
 def _chain(
     pieces: list[tuple[float, float, float, int, int]],
     allowed_first: Callable[[float], float],
@@ -524,6 +553,7 @@ def _evaluate(
     # starts at the edge and has no hole wider than max_gap_m
     best: dict[int, tuple[float, float, float, int] | None] = {1: None, -1: None}
     pieces: dict[int, list[tuple[float, float, float, int, int]]] = {1: [], -1: []}
+    behind: tuple[float, float, int] | None = None  # (recess, gap, id) of a wall behind it
     for w in walls:
         if w.id == door.id:
             continue
@@ -532,6 +562,11 @@ def _evaluate(
             continue
         recess = -float(w.normal @ e.center + w.offset) / denom
         if recess <= 0:
+            # a wall level with the plane or behind it, beside an edge: the plane stands in
+            # front of that wall (the back of a bookcase against it), not recessed in it
+            level = _wall_behind(members[w.id], e, params)
+            if level is not None and (behind is None or level[1] < behind[1]):
+                behind = (level[0], level[1], w.id)
             continue
         own: dict[int, tuple[float, float] | None] = {}
         for sign in (1, -1):
@@ -689,6 +724,9 @@ def _evaluate(
             None,
             "no wall in front of the door plane to measure from",
         )
+    if behind is not None:
+        margin3 = min(margin3, behind[0] - params.recess_min_m)
+        detail3 += f"; plane {behind[2]} beside it stands {-behind[0]:.3f} m behind it"
     checks.append(
         Check(
             3,

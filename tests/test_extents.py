@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scenes import heading_towards, render, robot_at, wall_with_door
+from scenes import Rect, heading_towards, render, robot_at, wall_with_door
 from scipy.spatial import ConvexHull, QhullError
 
 from rbcdd.extents import (
+    _band_seen_through,
     _boundary,
     _cross,
     _edge_flags,
@@ -22,6 +23,7 @@ from rbcdd.extents import (
     min_area_rect,
     plane_frame,
 )
+from rbcdd.normals import NormalsResult
 from rbcdd.params import Params
 from rbcdd.pipeline import detect
 from rbcdd.planes import Plane
@@ -235,7 +237,22 @@ def test_fill_of_a_full_face_a_cut_face_and_a_sparse_one() -> None:
     box = box_of(face, plane, "hull_rect")
     assert _fill(face, *box, None) == 1.0
     cut = face[np.abs(face[:, 2]) > 0.3]  # a band 0.6 m high with no points, across the width
-    assert _fill(cut, *box_of(cut, plane, "hull_rect"), None) == 0.0
+    cut_box = box_of(cut, plane, "hull_rect")
+    assert _fill(cut, *cut_box, None) == 0.0
+    # with the rays to judge by: a cut only where the sensor saw through the band
+    bands = []
+
+    def through(band: tuple[float, float], expected: float) -> bool:
+        bands.append((band, expected))
+        return True
+
+    assert _fill(cut, *cut_box, None, through) == 0.0
+    (lo, hi), expected = bands[0]
+    # the empty band 0.7-1.3 m up, to a cell
+    assert lo == pytest.approx(0.7, abs=0.1) and hi == pytest.approx(1.3, abs=0.1)
+    assert expected > 0
+    hidden = _fill(cut, *cut_box, None, lambda band, expected: False)
+    assert hidden == pytest.approx(0.7, abs=0.03)  # 1.4 m of the 2 m are covered
     left = face[face[:, 1] < -0.2]  # a quarter of the width, spread over the whole box
     both = np.vstack([left, face[face[:, 1] > 0.44]])
     fill = _fill(both, *box_of(both, plane, "hull_rect"), 0.02 / 2.0)
@@ -248,11 +265,10 @@ def test_fill_is_not_cut_by_the_sparse_rows_of_a_slanted_end() -> None:
     # cells, then 1, then full rows); face coordinates in cells, one point per occupied cell
     rows = [range(15, 18), range(17, 18)] + [range(18)] * 38
     ab = np.array([(c + 0.5, r + 0.5) for r, cols in enumerate(rows) for c in cols])
-    fill = _fill_kernel(ab, 1.0, 18, 40)
-    assert fill == len(ab) / (18 * 40)
-    # an empty row between two full ones is still a cut across the surface
+    assert _fill_kernel(ab, 1.0, 18, 40) == (len(ab) / (18 * 40), -1, -1)
+    # an empty row between two full ones is still a gap across the surface
     cut = ab[ab[:, 1] != 20.5]
-    assert _fill_kernel(cut, 1.0, 18, 40) == 0.0
+    assert _fill_kernel(cut, 1.0, 18, 40) == (len(cut) / (18 * 40), 20, 20)
 
 
 def test_boundary_marks_pixels_beside_another_label_or_the_border() -> None:
@@ -282,3 +298,35 @@ def test_edge_flags_are_only_on_the_planes_boundaries() -> None:
     np.testing.assert_array_equal(boundary, on)
     assert not (border | missing | occluded)[~on].any() and np.isnan(depth[~on]).all()
     assert border.any() and occluded.any() and np.isfinite(depth[occluded]).all()
+
+
+def _slot_view(behind: bool, board: bool) -> NormalsResult:
+    """A wall (x = 0, 2 m ahead of a sensor 1 m up) with a slot 0.9-1.1 m up across it,
+    optionally a back wall 2 m behind the slot and a board 0.3 m in front of it."""
+    rects = [
+        Rect(0, 0.0, (-3.0, 0.0), (3.0, 0.9)),
+        Rect(0, 0.0, (-3.0, 1.1), (3.0, 2.6)),
+    ]
+    if behind:
+        rects.append(Rect(0, 2.0, (-3.0, 0.0), (3.0, 2.6)))
+    if board:
+        rects.append(Rect(0, -0.3, (-0.8, 0.85), (0.8, 1.15)))
+    pts = render(rects, (-2.0, 0.0), 0.0)[::3, ::3]
+    valid = np.isfinite(pts).all(axis=-1)
+    return NormalsResult(pts, pts, np.zeros(valid.shape, np.float32), valid, 3, "grid")
+
+
+@pytest.mark.parametrize(
+    ("behind", "board", "want"),
+    [(True, False, True), (True, True, False), (False, False, False)],
+)
+def test_a_band_is_seen_through_only_when_returns_come_from_behind_it(
+    behind: bool, board: bool, want: bool
+) -> None:
+    normals = _slot_view(behind, board)
+    plane = Plane(0, 0, np.array([-1.0, 0.0, 0.0]), 2.0, np.zeros(3), 1, 0.002, 0.01)
+    axes = np.array([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    center, size = np.array([2.0, 0.0, 0.0]), np.array([0.9, 2.0, 0.0])
+    expected = 0.9 * 0.2 / (2.0 * 3 / 525.0) ** 2  # the slot's returns at this spacing
+    got = _band_seen_through(normals, plane, center, axes, size, (0.9, 1.1), expected)
+    assert got is want

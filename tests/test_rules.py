@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from scenes import heading_towards, render, robot_at, wall_with_door
+from scenes import Rect, heading_towards, render, robot_at, wall_with_door
 
 from rbcdd.extents import Extent
 from rbcdd.params import Params
@@ -359,3 +359,39 @@ def test_the_floor_is_the_lowest_horizontal_plane_not_the_largest() -> None:
     assert d.closed_door, d.reason
     on_floor = next(k for k in d.doors[0].checks if k.name == "on_floor")
     assert on_floor.value is not None and abs(on_floor.value) < 0.05
+
+
+def _bookcase(with_wall_beside: bool = True) -> list[Rect]:
+    """An open-fronted bookcase 0.9 m x 2.0 m, 0.35 m deep, against a plain wall (face x = 0):
+    its back panel (x = -0.02) is framed by its sides as a leaf by its jambs, 0.33 m deep."""
+    rects = [Rect(2, 0.0, (-4.0, -3.0), (8.0, 3.0))]  # floor
+    if with_wall_beside:
+        rects.append(Rect(0, 0.0, (-3.0, 0.0), (3.0, 2.6)))
+    rects += [
+        Rect(0, -0.02, (-0.45, 0.0), (0.45, 2.0)),  # back panel
+        Rect(1, 0.45, (-0.35, 0.0), (-0.02, 2.0)),  # left side: x, z ranges
+        Rect(1, -0.45, (-0.35, 0.0), (-0.02, 2.0)),  # right side
+        Rect(2, 2.0, (-0.35, -0.45), (-0.02, 0.45)),  # top board
+    ]
+    return rects
+
+
+def test_a_bookcase_against_a_wall_stands_in_front_of_it_and_is_no_door() -> None:
+    xy = robot_at(2.5, 90.0)
+    psi = heading_towards(xy)
+    pts = render(_bookcase(), xy, psi, noise_m=0.004)
+    d = detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision
+    assert not d.closed_door
+    back = next(c for c in d.candidates if c.width_m == pytest.approx(0.9, abs=0.1))
+    recess = back.checks[2]
+    assert recess.name == "recess" and not recess.passed
+    assert "behind it" in recess.detail
+    # the same box set into the wall (its sides are the wall's edges) is a door's shape
+    inset = [r for r in _bookcase(with_wall_beside=False)] + [
+        Rect(0, -0.35, (0.45, 0.0), (3.0, 2.6)),
+        Rect(0, -0.35, (-3.0, 0.0), (-0.45, 2.6)),
+        Rect(0, -0.35, (-0.45, 2.0), (0.45, 2.6)),
+    ]
+    pts = render(inset, xy, psi, noise_m=0.004)
+    d2 = detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision
+    assert d2.closed_door
