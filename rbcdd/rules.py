@@ -11,7 +11,9 @@ METHOD.md's rules, in the aligned frame (walls facing the robot parallel to the 
    edge; a jamb facing the sensor counts, as a plane or, when it gave none, as the returns of
    its reveal beside the edge, running from the leaf to a frame's depth);
 3. **recess**: the door lies behind the wall face by a frame depth in
-   [``recess_min_m``, ``recess_max_m``], on both sides, and no wall beside it (within
+   [``recess_min_m``, ``recess_max_m``], on both sides (on one, when on the other something
+   standing further in front than any frame, a cabinet, hides the leaf's edge and the frame
+   there), and no wall beside it (within
    ``max_gap_m``, over ``min_support_m`` of its height) stands level with it or behind it: the
    back of an open bookcase, framed by its sides, stands in front of the wall behind;
 4. **width** and **height**: within a tolerance of the nominal 0.9 m x 2.0 m. A side that the
@@ -395,6 +397,34 @@ def _wall_behind(wall_pts: np.ndarray, e: Extent, params: RuleParams) -> tuple[f
     return out
 
 
+def _hidden_by_furniture(
+    e: Extent, sides: list[tuple[str, tuple[float, float, float, int]]], params: RuleParams
+) -> str | None:
+    """The side ("left" or "right") whose frame something far in front hides, or None.
+
+    A cabinet beside a door, seen from across it, hides the wall and the jamb on its side:
+    the nearest "wall" there is the cabinet's front, further in front than any frame is deep,
+    and it also occludes the leaf's edge. That side then says nothing about the frame depth;
+    the other side's wall, at a frame's depth, alone measures it.
+    """
+    if len(sides) != 2:
+        return None
+    fits = [params.recess_min_m <= s[0] <= params.recess_max_m for _, s in sides]
+    if fits[0] == fits[1]:
+        return None
+    name, (recess, _, _, _) = sides[0] if not fits[0] else sides[1]
+    depth = e.occluder_depth.get(name, math.nan)
+    if (
+        recess > params.recess_max_m
+        and e.clip_reason.get(name) == "occluded"
+        and math.isfinite(depth)
+        and depth > params.recess_max_m
+        and abs(depth - recess) <= _face_tol(recess)
+    ):
+        return name
+    return None
+
+
 def _chain(
     pieces: list[tuple[float, float, float, int, int]],
     allowed_first: Callable[[float], float],
@@ -712,12 +742,18 @@ def _evaluate(
         )
     )
     # rule 3
-    recesses = [s[0] for s in (left, right) if s is not None]
+    sides = [(name, s) for name, s in (("left", left), ("right", right)) if s is not None]
+    hidden_by = _hidden_by_furniture(e, sides, params)
+    recesses = [s[0] for name, s in sides if name != hidden_by]
     if recesses:
         r_lo, r_hi = min(recesses), max(recesses)
         margin3 = min(r_lo - params.recess_min_m, params.recess_max_m - r_hi)
         value3: float | None = float(np.mean(recesses))
         detail3 = f"door {r_lo:.3f}-{r_hi:.3f} m behind the wall"
+        if hidden_by is not None:
+            depth = e.occluder_depth[hidden_by]
+            detail3 += f" on the {'right' if hidden_by == 'left' else 'left'}; its {hidden_by} "
+            detail3 += f"edge hidden by something {depth:.2f} m in front"
     else:
         margin3, value3, detail3 = (
             -math.inf,

@@ -395,3 +395,31 @@ def test_a_bookcase_against_a_wall_stands_in_front_of_it_and_is_no_door() -> Non
     pts = render(inset, xy, psi, noise_m=0.004)
     d2 = detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision
     assert d2.closed_door
+
+
+def _cabinet(y0: float, y1: float, depth: float, height: float) -> list[Rect]:
+    """A closed cabinet standing against the wall face (x = 0)."""
+    return [
+        Rect(0, -depth, (y0, 0.0), (y1, height)),  # front
+        Rect(1, y0, (-depth, 0.0), (0.0, height)),  # sides: x, z ranges
+        Rect(1, y1, (-depth, 0.0), (0.0, height)),
+        Rect(2, height, (-depth, y0), (0.0, y1)),  # top
+    ]
+
+
+def test_a_cabinet_beside_the_door_hides_that_sides_frame_and_the_other_side_measures_it() -> None:
+    # seen from the cabinet's side, its inner face hides the leaf's left edge, the jamb and the
+    # wall there: the nearest "wall" on the left is the cabinet's front, 0.6 m in front
+    xy = robot_at(2.1, 55.0)
+    psi = heading_towards(xy)
+    rects = wall_with_door(recess=0.1) + _cabinet(0.6, 1.1, 0.5, 2.3)
+    pts = render(rects, xy, psi, noise_m=0.004)
+    d = detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision
+    assert d.closed_door, d.reason
+    recess = d.doors[0].checks[2]
+    assert recess.value == pytest.approx(0.1, abs=0.02)
+    assert "left edge hidden by something" in recess.detail
+    # the other side still has to show a frame's depth: through an open door it shows none
+    rects = wall_with_door(recess=0.1, door="open") + _cabinet(0.6, 1.1, 0.5, 2.3)
+    pts = render(rects, xy, psi, noise_m=0.004)
+    assert not detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision.closed_door
