@@ -695,6 +695,8 @@ def _evaluate(
         cur = best[sign]
         if hopeless or (cur is not None and cur[2] >= params.min_support_m):
             continue
+        if e.clip_reason.get("left" if sign > 0 else "right") == "border":
+            continue  # the image ends at that edge: whatever stands beyond it is not in view
         if zone is None:
             zone = _reveal_zone(seen, e, params, door.threshold)
         reveal = _reveal_in(zone, e, sign, params)

@@ -431,3 +431,31 @@ def test_a_cabinet_beside_the_door_hides_that_sides_frame_and_the_other_side_mea
     rects = wall_with_door(recess=0.1, door="open") + _cabinet(0.6, 1.1, 0.5, 2.3)
     pts = render(rects, xy, psi, noise_m=0.004)
     assert not detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision.closed_door
+
+
+def test_no_reveal_is_looked_for_beyond_an_edge_the_image_border_cuts(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import dataclasses
+
+    from rbcdd import rules
+    from rbcdd.extents import ExtentsResult
+
+    xy = robot_at(3.0, 20.0)
+    base = _run(distance=3.0, angle=20.0, recess=0.15)
+    monkeypatch.setattr(rules, "wall_extensions", lambda free, walls: {})
+    res = _far_wall_unsegmented(base, xy[1])
+    door = res.decision.doors[0]
+    detail = door.checks[1].detail
+    side = "left" if "left (the jamb's reveal)" in detail else "right"
+    assert f"{side} (the jamb's reveal)" in detail
+    # the same plane with the image ending at that edge: nothing beyond it is in view
+    e = res.extents.extents[door.plane_id]
+    cut = dataclasses.replace(
+        e, clipped={**e.clipped, side: True}, clip_reason={**e.clip_reason, side: "border"}
+    )
+    boxes = tuple(cut if x.plane_id == e.plane_id else x for x in res.extents.extents)
+    ext = ExtentsResult(boxes, res.extents.method)
+    d = rules.decide(res.normals, res.planes, ext, Params().rules)
+    again = next(c for c in d.candidates if c.plane_id == door.plane_id)
+    assert "reveal" not in again.checks[1].detail
