@@ -397,24 +397,6 @@ def _wall_behind(wall_pts: np.ndarray, e: Extent, params: RuleParams) -> tuple[f
     return out
 
 
-def _cut(e: Extent, side: str, recess: float | None) -> bool:
-    """Is a side of the box cut (clipped), other than by a shallow strip in front of the edge?
-
-    The stop a closed leaf shuts against stands a centimetre or two proud of it along the
-    jamb, and occludes the edge it bounds: an occluder less than half the frame depth
-    (``recess``) in front leaves that edge in view.
-    """
-    if not e.clipped.get(side):
-        return False
-    depth = e.occluder_depth.get(side, math.nan)
-    return not (
-        recess is not None
-        and e.clip_reason.get(side) == "occluded"
-        and math.isfinite(depth)
-        and depth < 0.5 * recess
-    )
-
-
 def _hidden_by_furniture(
     e: Extent, sides: list[tuple[str, tuple[float, float, float, int]]], params: RuleParams
 ) -> str | None:
@@ -813,7 +795,7 @@ def _evaluate(
         w_hi += max(found[1], hidden) + _EDGE_SLACK_M
         if _is_wall_face(occ, found[0], params):  # the wall's own edge hides the strip
             w_hidden += _occluded_strip(e, sign, found[0])
-    if all(_cut(e, side, value3) for side in ("left", "right")):
+    if e.clipped.get("left") and e.clipped.get("right"):
         # a strip cut on both sides is bounded by nothing seen: what it belongs to could be
         # anything (the face of a swung leaf seen along the wall gives such strips); only the
         # far edge in view, where the jamb stands, says the near one is the door's, hidden

@@ -272,7 +272,6 @@ def test_a_strip_cut_on_both_sides_is_not_excused_what_a_jamb_hides() -> None:
         e,
         clipped={**e.clipped, far: True},
         clip_reason={**e.clip_reason, far: "occluded"},
-        occluder_depth={**e.occluder_depth, far: 0.15},
     )
     boxes = tuple(both if x.plane_id == e.plane_id else x for x in res.extents.extents)
     ext = ExtentsResult(boxes, res.extents.method)
@@ -280,13 +279,6 @@ def test_a_strip_cut_on_both_sides_is_not_excused_what_a_jamb_hides() -> None:
     width = next(k for k in d.candidates if k.plane_id == door.plane_id).checks[3]
     assert width.name == "width" and not width.passed
     assert "less than 0.35 m seen" in width.detail
-    # occluded there by a strip 1.5 cm proud of the leaf (the stop the leaf shuts against):
-    # that edge is still in view, and the hidden strip is excused again
-    stop = dataclasses.replace(both, occluder_depth={**both.occluder_depth, far: 0.015})
-    boxes = tuple(stop if x.plane_id == e.plane_id else x for x in res.extents.extents)
-    d = decide(res.normals, res.planes, ExtentsResult(boxes, res.extents.method), Params().rules)
-    width = next(k for k in d.candidates if k.plane_id == door.plane_id).checks[3]
-    assert width.name == "width" and width.passed
 
 
 def test_the_seen_share_excuses_what_must_be_hidden_down_to_a_floor() -> None:
