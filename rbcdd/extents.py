@@ -57,8 +57,8 @@ class Extent:
     clip_reason : side -> "border", "missing", "occluded" or "".
     fill : share of the box's face (in cells of a few point spacings) that holds points: near
         1 for a surface, small for a sliver of points that only spans the box (a blended edge);
-        0 when an empty band crosses the whole width and nothing in front hides it (pieces of
-        surfaces seen through an opening, or above and below one).
+        0 when an empty band that the sensor saw through crosses the whole width (the pieces
+        of a surface above and below an opening).
     occluder_depth : side -> how far in front of the plane the occluder of that side stands
         (median, m; NaN when nothing occludes it).
     occluded_length : side -> length of the occluded stretch of that edge (m).

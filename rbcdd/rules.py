@@ -13,9 +13,9 @@ METHOD.md's rules, in the aligned frame (walls facing the robot parallel to the 
 3. **recess**: the door lies behind the wall face by a frame depth in
    [``recess_min_m``, ``recess_max_m``], on both sides (on one, when on the other something
    standing further in front than any frame, a cabinet, hides the leaf's edge and the frame
-   there), and no wall beside it (within
-   ``max_gap_m``, over ``min_support_m`` of its height) stands level with it or behind it: the
-   back of an open bookcase, framed by its sides, stands in front of the wall behind;
+   there), and no wall beside it (within ``max_gap_m``, over ``min_support_m`` of its height)
+   stands level with it or behind it: the back of an open bookcase, framed by its sides,
+   stands in front of the wall behind;
 4. **width** and **height**: within a tolerance of the nominal 0.9 m x 2.0 m. A side that the
    extents stage found clipped (image border, missing data, an occluding jamb) makes the
    measurement a lower bound: the rule then asks whether the interval of sizes consistent
@@ -583,7 +583,7 @@ def _evaluate(
     # starts at the edge and has no hole wider than max_gap_m
     best: dict[int, tuple[float, float, float, int] | None] = {1: None, -1: None}
     pieces: dict[int, list[tuple[float, float, float, int, int]]] = {1: [], -1: []}
-    behind: tuple[float, float, int] | None = None  # (recess, gap, id) of a wall behind it
+    behind: tuple[float, float, int] | None = None  # (depth <= 0, gap, id) of a wall behind
     for w in walls:
         if w.id == door.id:
             continue
