@@ -20,12 +20,13 @@ METHOD.md's rules, in the aligned frame (walls facing the robot parallel to the 
    extents stage found clipped (image border, missing data, an occluding jamb) makes the
    measurement a lower bound: the rule then asks whether the interval of sizes consistent
    with what was seen (up to the wall's edge where a wall bounds it, unbounded otherwise)
-   meets the tolerance band, and at least ``min_seen_fraction`` of the smallest door must be in
-   view, less the strip the wall's own edge must hide when the far edge is seen (down to
-   ``_MIN_SEEN_M``). Two checks complete it: the plane must fill its box (*fill*), and a
-   measured bottom edge must meet the floor (*on_floor*: a hinged door stands on it; niches,
-   shelves and windows do not), as must one hidden by the wall face itself (a sill) once the
-   strip such an edge can hide is allowed for.
+   meets the tolerance band (a top edge lost in missing returns is bounded by the supporting
+   wall where it runs on just above it), and at least ``min_seen_fraction`` of the smallest
+   door must be in view, less the strip the wall's own edge must hide when the far edge is
+   seen (down to ``_MIN_SEEN_M``). Two checks complete it: the plane must fill its box
+   (*fill*), and a measured bottom edge must meet the floor (*on_floor*: a hinged door stands
+   on it; niches, shelves and windows do not), as must one hidden by the wall face itself (a
+   sill) once the strip such an edge can hide is allowed for.
 
 Every check records its measured value, threshold, pass/fail and margin (positive when
 passed, by how much), so every verdict can be explained, and a scan with no candidate says why.
@@ -395,6 +396,24 @@ def _wall_behind(wall_pts: np.ndarray, e: Extent, params: RuleParams) -> tuple[f
         if out is None or gap < out[1]:
             out = (depth, gap)
     return out
+
+
+def _wall_above(e: Extent, walls: list[tuple[float, np.ndarray]]) -> tuple[float, float] | None:
+    """``(gap, recess)``: how far above the box's top edge the nearest of ``walls`` (each its
+    recess and points) has returns across the box's width (2nd percentile of their heights
+    over the edge, m), and that wall's recess; None when none has ``_EXTENSION_MIN_POINTS``
+    there."""
+    half = e.size / 2
+    best: tuple[float, float] | None = None
+    for recess, pts in walls:
+        rel = (pts - e.center) @ e.axes[:, :2]
+        b = rel[(np.abs(rel[:, 0]) <= half[0]) & (rel[:, 1] >= half[1] - _EDGE_SLACK_M), 1]
+        if len(b) < _EXTENSION_MIN_POINTS:
+            continue
+        gap = float(np.percentile(b, 2)) - half[1]
+        if best is None or gap < best[0]:
+            best = (gap, recess)
+    return best
 
 
 def _hidden_by_furniture(
@@ -806,8 +825,14 @@ def _evaluate(
         # hidden behind a head jamb or lintel in front: a strip of the frame's depth times the
         # tangent of the view angle; cut by the image border or missing data: unknown
         depth_top = e.occluder_depth.get("top", math.nan)
+        supports = [(s[0], members[s[3]]) for s in (left, right) if s and s[3] >= 0]
+        above = _wall_above(e, supports) if e.clip_reason.get("top") == "missing" else None
         if e.clip_reason.get("top") == "occluded" and math.isfinite(depth_top):
             h_hi += _hidden_strip(e, 1, 1, depth_top)
+        elif above is not None and above[0] <= params.max_gap_m:
+            # missing returns at the top, but the supporting wall runs on just above it: the
+            # plane ends there, less what the wall's edge hides
+            h_hi += max(above[0], 0.0) + _hidden_strip(e, 1, 1, above[1]) + _EDGE_SLACK_M
         else:
             h_hi = math.inf
     if e.clipped.get("bottom"):

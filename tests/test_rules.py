@@ -451,3 +451,53 @@ def test_no_reveal_is_looked_for_beyond_an_edge_the_image_border_cuts(
     d = rules.decide(res.normals, res.planes, ext, Params().rules)
     again = next(c for c in d.candidates if c.plane_id == door.plane_id)
     assert "reveal" not in again.checks[1].detail
+
+
+def test_a_top_edge_lost_in_missing_returns_is_bounded_by_the_wall_above_it() -> None:
+    import dataclasses
+
+    from rbcdd.extents import ExtentsResult
+    from rbcdd.rules import decide
+
+    # a recess 0.9 m wide and 1.0 m tall, 0.9 m up, 0.25 m deep, in a wall (face x = 0)
+    rects = [
+        Rect(2, 0.0, (-4.0, -3.0), (8.0, 3.0)),  # floor
+        Rect(0, 0.0, (0.45, 0.0), (3.0, 2.6)),  # wall left of it
+        Rect(0, 0.0, (-3.0, 0.0), (-0.45, 2.6)),  # right of it
+        Rect(0, 0.0, (-0.45, 0.0), (0.45, 0.9)),  # below it
+        Rect(0, 0.0, (-0.45, 1.9), (0.45, 2.6)),  # above it
+        Rect(0, 0.25, (-0.45, 0.9), (0.45, 1.9)),  # its back
+        Rect(1, 0.45, (0.0, 0.9), (0.25, 1.9)),  # its sides: x, z ranges
+        Rect(1, -0.45, (0.0, 0.9), (0.25, 1.9)),
+        Rect(2, 0.9, (0.0, -0.45), (0.25, 0.45)),  # sill
+        Rect(2, 1.9, (0.0, -0.45), (0.25, 0.45)),  # head
+    ]
+    xy = robot_at(2.5, 90.0)
+    psi = heading_towards(xy)
+    res = detect(
+        make_scan(render(rects, xy, psi, noise_m=0.004), heading_deg=psi, heading_source="cli")
+    )
+    back = next(
+        c for c in res.decision.candidates if c.checks[2].value == pytest.approx(0.25, abs=0.03)
+    )
+    e = res.extents.extents[back.plane_id]
+
+    def height_with_top(reason: str) -> tuple[float, float]:
+        # its top edge cut by missing returns (the head's face seen at grazing incidence gives
+        # none), or by the image border
+        cut = dataclasses.replace(
+            e, clipped={**e.clipped, "top": True}, clip_reason={**e.clip_reason, "top": reason}
+        )
+        boxes = tuple(cut if x.plane_id == e.plane_id else x for x in res.extents.extents)
+        ext = ExtentsResult(boxes, res.extents.method)
+        d = decide(res.normals, res.planes, ext, Params().rules)
+        return next(c for c in d.candidates if c.plane_id == e.plane_id).height_interval
+
+    # seen, the top bounds the height (the sill's edge hides the bottom: the floor bounds that)
+    seen_hi = back.height_interval[1]
+    assert back.height_interval[0] == pytest.approx(1.0, abs=0.05) and seen_hi < 2.0
+    # lost in missing returns, the wall running on just above it still bounds it, give or take
+    # the strip the wall's edge can hide
+    lo, hi = height_with_top("missing")
+    assert lo == back.height_interval[0] and seen_hi < hi < seen_hi + 0.15
+    assert height_with_top("border")[1] == math.inf  # beyond the image: nothing to bound it
