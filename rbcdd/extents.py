@@ -286,9 +286,7 @@ def _edge_flags(normals: NormalsResult, planes: PlanesResult) -> tuple[np.ndarra
         if len(check):
             q = pts[r2c[check], c2c[check]].astype(np.float64)
             rng_q = np.linalg.norm(q, axis=1)
-            denom = np.einsum("ij,ij->i", q, normal[check]) / rng_q
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t_plane = -offset[check] / denom
+            t_plane = _range_to_plane(q, rng_q, normal[check], offset[check])
             # an occluder stands in front of the plane with a jump in range: a surface that
             # meets the plane at a corner (the floor at a door's foot, the far jamb) does not
             rng_p = np.linalg.norm(pts[rows[check], cols[check]].astype(np.float64), axis=1)
@@ -312,6 +310,16 @@ def _edge_flags(normals: NormalsResult, planes: PlanesResult) -> tuple[np.ndarra
     full_depth = np.full(len(all_rows), np.nan)
     full_depth[on_edge] = depth
     return all_rows, all_cols, *flags, full_depth
+
+
+def _range_to_plane(
+    q: np.ndarray, rng: np.ndarray, normal: np.ndarray, offset: np.ndarray | float
+) -> np.ndarray:
+    """Range (m) at which the ray through each return ``q`` (M, 3), of range ``rng`` (M,),
+    meets the plane ``normal · p + offset = 0`` (normals (M, 3), offsets (M,) or one); not
+    positive or not finite where the ray meets it behind the sensor or runs parallel to it."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.asarray(-offset / (np.einsum("ij,ij->i", q, normal) / rng))
 
 
 def _boundary(labels: np.ndarray) -> np.ndarray:
@@ -380,9 +388,7 @@ def _shadow_occluders(
             i = todo[land]
             q = pts[r2c[land], c2c[land]].astype(np.float64)
             rng_q = np.linalg.norm(q, axis=1)
-            denom = np.einsum("ij,ij->i", q, normal[i]) / rng_q
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t_plane = -offset[i] / denom
+            t_plane = _range_to_plane(q, rng_q, normal[i], offset[i])
             jump = p_rng[land] - rng_q > _OCCLUSION_JUMP_PX * p_rng[land] * angle
             with np.errstate(divide="ignore"):
                 cast = _PROJECTOR_BASELINE_M * (1.0 / rng_q - 1.0 / p_rng[land]) / angle
@@ -577,9 +583,7 @@ def _band_seen_through(
     """
     q = normals.points[normals.valid].astype(np.float64)
     rng = np.sqrt(np.einsum("ij,ij->i", q, q))
-    denom = (q @ plane.normal) / np.maximum(rng, 1e-9)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = -plane.offset / denom
+    t = _range_to_plane(q, rng, np.broadcast_to(plane.normal, q.shape), plane.offset)
     ok = np.isfinite(t) & (t > 0)
     hit = q[ok] * (t[ok] / rng[ok])[:, None]
     ab = (hit - center) @ axes[:, :2] + size[:2] / 2

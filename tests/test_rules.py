@@ -11,6 +11,7 @@ from scenes import Rect, heading_towards, render, robot_at, wall_with_door
 from rbcdd.extents import Extent
 from rbcdd.params import Params
 from rbcdd.pipeline import PipelineResult, detect
+from rbcdd.rules import Candidate
 from rbcdd.scan import make_scan
 
 
@@ -254,11 +255,20 @@ def test_a_leaf_mostly_hidden_by_the_jamb_is_asked_only_for_what_can_be_seen(
     assert "less than 0.35 m seen" in missed.reason
 
 
-def test_a_strip_cut_on_both_sides_is_not_excused_what_a_jamb_hides() -> None:
-    import dataclasses
-
+def _redecide(res: PipelineResult, extent: Extent) -> Candidate:
+    """The candidate of ``extent``'s plane when the rules run again on ``res`` with that box in
+    place of the plane's own."""
     from rbcdd.extents import ExtentsResult
     from rbcdd.rules import decide
+
+    boxes = tuple(extent if x.plane_id == extent.plane_id else x for x in res.extents.extents)
+    ext = ExtentsResult(boxes, res.extents.method)
+    d = decide(res.normals, res.planes, ext, Params().rules)
+    return next(c for c in d.candidates if c.plane_id == extent.plane_id)
+
+
+def test_a_strip_cut_on_both_sides_is_not_excused_what_a_jamb_hides() -> None:
+    import dataclasses
 
     res = _grazing_door()
     door = res.decision.doors[0]
@@ -273,10 +283,7 @@ def test_a_strip_cut_on_both_sides_is_not_excused_what_a_jamb_hides() -> None:
         clipped={**e.clipped, far: True},
         clip_reason={**e.clip_reason, far: "occluded"},
     )
-    boxes = tuple(both if x.plane_id == e.plane_id else x for x in res.extents.extents)
-    ext = ExtentsResult(boxes, res.extents.method)
-    d = decide(res.normals, res.planes, ext, Params().rules)
-    width = next(k for k in d.candidates if k.plane_id == door.plane_id).checks[3]
+    width = _redecide(res, both).checks[3]
     assert width.name == "width" and not width.passed
     assert "less than 0.35 m seen" in width.detail
 
@@ -431,7 +438,6 @@ def test_no_reveal_is_looked_for_beyond_an_edge_the_image_border_cuts(
     import dataclasses
 
     from rbcdd import rules
-    from rbcdd.extents import ExtentsResult
 
     xy = robot_at(3.0, 20.0)
     base = _run(distance=3.0, angle=20.0, recess=0.15)
@@ -446,18 +452,11 @@ def test_no_reveal_is_looked_for_beyond_an_edge_the_image_border_cuts(
     cut = dataclasses.replace(
         e, clipped={**e.clipped, side: True}, clip_reason={**e.clip_reason, side: "border"}
     )
-    boxes = tuple(cut if x.plane_id == e.plane_id else x for x in res.extents.extents)
-    ext = ExtentsResult(boxes, res.extents.method)
-    d = rules.decide(res.normals, res.planes, ext, Params().rules)
-    again = next(c for c in d.candidates if c.plane_id == door.plane_id)
-    assert "reveal" not in again.checks[1].detail
+    assert "reveal" not in _redecide(res, cut).checks[1].detail
 
 
 def test_a_top_edge_lost_in_missing_returns_is_bounded_by_the_wall_above_it() -> None:
     import dataclasses
-
-    from rbcdd.extents import ExtentsResult
-    from rbcdd.rules import decide
 
     # a recess 0.9 m wide and 1.0 m tall, 0.9 m up, 0.25 m deep, in a wall (face x = 0)
     rects = [
@@ -488,10 +487,7 @@ def test_a_top_edge_lost_in_missing_returns_is_bounded_by_the_wall_above_it() ->
         cut = dataclasses.replace(
             e, clipped={**e.clipped, "top": True}, clip_reason={**e.clip_reason, "top": reason}
         )
-        boxes = tuple(cut if x.plane_id == e.plane_id else x for x in res.extents.extents)
-        ext = ExtentsResult(boxes, res.extents.method)
-        d = decide(res.normals, res.planes, ext, Params().rules)
-        return next(c for c in d.candidates if c.plane_id == e.plane_id).height_interval
+        return _redecide(res, cut).height_interval
 
     # seen, the top bounds the height (the sill's edge hides the bottom: the floor bounds that)
     seen_hi = back.height_interval[1]
