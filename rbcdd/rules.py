@@ -567,16 +567,12 @@ def _hidden_strip(e: Extent, axis: int, sign: int, depth: float) -> float:
 
 
 def _occluded_strip(e: Extent, sign: int, recess: float) -> float:
-    """Width (m) of leaf hidden on a side the jamb occludes: the recess times the tangent of
-    the view angle at that edge; 0 on a side that is not occluded."""
+    """Width (m) of leaf hidden on a side the jamb occludes (:func:`_hidden_strip` of that
+    vertical edge at the recess); 0 on a side that is not occluded."""
     side = "left" if sign > 0 else "right"
     if not e.clipped.get(side) or e.clip_reason.get(side) != "occluded":
         return 0.0
-    edge = e.center + e.axes[:, 0] * sign * e.size[0] / 2
-    ray = edge / max(float(np.linalg.norm(edge)), 1e-9)
-    cos_phi = min(1.0, abs(float(ray @ e.axes[:, 2])))
-    tan_phi = math.sqrt(max(0.0, 1.0 - cos_phi**2)) / max(cos_phi, 1e-3)
-    return max(0.0, recess) * min(tan_phi, 5.0)
+    return _hidden_strip(e, 0, sign, recess)
 
 
 def _allowed_gap(e: Extent, sign: int, recess: float, params: RuleParams) -> float:
