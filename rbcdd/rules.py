@@ -49,6 +49,7 @@ ROLES = ("door", "door_candidate", "wall", "frame", "floor", "rejected")
 _EDGE_SLACK_M = 0.05
 _MAX_WALL_SAMPLES = 4000
 _JAMB_COS = math.cos(math.radians(30.0))
+_RECESS_COS = math.cos(math.radians(45.0))  # walls this near parallel to a plane bound its depth
 _FLOOR_BELOW_M = 0.3  # a horizontal plane this far below the sensor is floor, not a table top
 # returns in no plane that extend a wall's plane: within max(factor x its inlier distance, min)
 _EXTENSION_TOL_FACTOR = 2.5
@@ -603,8 +604,8 @@ def _evaluate(
         if w.id == door.id:
             continue
         denom = float(w.normal @ door.normal)
-        if abs(denom) < 1e-6:
-            continue
+        if abs(denom) < _RECESS_COS:
+            continue  # a depth along the plane's normal means nothing from a wall across it
         recess = -float(w.normal @ e.center + w.offset) / denom
         if recess <= 0:
             # a wall level with the plane or behind it, beside an edge: the plane stands in
@@ -723,6 +724,7 @@ def _evaluate(
             if wall_plane is not None:  # a jamb's normal is perpendicular by nature
                 angles.append(_angle_from_x(wall_plane.normal))
     ang = max(angles)
+    worst = "the door plane's" if ang == angles[0] else "a wall's beside it"
     checks.append(
         Check(
             1,
@@ -732,7 +734,9 @@ def _evaluate(
             ang <= params.parallel_tol_deg,
             params.parallel_tol_deg - ang,
             "deg",
-            "largest normal angle from the x axis, door and walls",
+            f"normal {ang:.1f}° from the x axis, {worst} the furthest "
+            f"({'within' if ang <= params.parallel_tol_deg else 'over'} "
+            f"{params.parallel_tol_deg:g}°)",
         )
     )
     # rule 2
@@ -780,6 +784,10 @@ def _evaluate(
     if behind is not None:
         margin3 = min(margin3, behind[0] - params.recess_min_m)
         detail3 += f"; plane {behind[2]} beside it stands {-behind[0]:.3f} m behind it"
+    if missing and recesses:
+        # both sides are needed: the depth measured on one says nothing of the other
+        margin3 = -math.inf
+        detail3 += f"; nothing on the {' and '.join(missing)} to measure it from"
     checks.append(
         Check(
             3,

@@ -497,3 +497,40 @@ def test_a_top_edge_lost_in_missing_returns_is_bounded_by_the_wall_above_it() ->
     lo, hi = height_with_top("missing")
     assert lo == back.height_interval[0] and seen_hi < hi < seen_hi + 0.15
     assert height_with_top("border")[1] == math.inf  # beyond the image: nothing to bound it
+
+
+def test_a_door_with_no_wall_on_one_side_fails_rule_three_too_and_says_which() -> None:
+    # the wall left of the opening, the header above it and the left jamb taken away: the
+    # right wall alone measures a depth, which says nothing of the left side
+    rects = [r for i, r in enumerate(wall_with_door()) if i not in (1, 3, 4)]
+    xy = robot_at(2.5, 90.0)
+    psi = heading_towards(xy)
+    pts = render(rects, xy, psi, noise_m=0.004)
+    d = detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision
+    assert not d.closed_door
+    leaf = next(c for c in d.candidates if c.checks[2].value is not None)
+    rule2, rule3 = leaf.checks[1], leaf.checks[2]
+    assert not rule2.passed and "left" in rule2.detail
+    assert rule3.value == pytest.approx(0.1, abs=0.02)
+    assert not rule3.passed and rule3.margin is not None and rule3.margin < 0
+    assert "nothing on the left" in rule3.detail
+
+
+def test_rule_one_says_how_far_the_normal_is_from_the_x_axis() -> None:
+    d = _run(distance=2.0, angle=60.0).decision
+    door = d.doors[0]
+    ang = door.checks[0].value
+    assert ang is not None and f"{ang:.1f}°" in door.checks[0].detail
+    assert "within 10°" in door.checks[0].detail
+    tilted = next(c for c in d.candidates if not c.checks[0].passed)  # a jamb seen face-on
+    assert "over 10°" in tilted.checks[0].detail
+
+
+def test_no_depth_is_measured_from_a_wall_across_the_plane() -> None:
+    # seen from 30°, the far jamb gives a plane across the wall: a depth along its normal to
+    # a wall that runs along it would be a division by the cosine between them (9.4 m)
+    d = _run(distance=1.6, angle=30.0).decision
+    across = [c for c in d.candidates if not c.checks[0].passed and c.checks[0].value > 45.0]
+    assert across
+    for c in across:
+        assert c.checks[2].value is None or abs(c.checks[2].value) < 1.0
