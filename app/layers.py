@@ -379,7 +379,7 @@ def verdict_text(result: PipelineResult, scan_label: str) -> str:
     d = result.decision
     if d.closed_door:
         door = d.doors[0]
-        size = f"{door.width_m:.2f} × {door.height_m:.2f} m"
+        size = door.size_text().replace(" x ", " × ")
         return f"{scan_label}: CLOSED DOOR (plane {door.plane_id}, {size})"
     return f"{scan_label}: no closed door"
 

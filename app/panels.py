@@ -327,7 +327,7 @@ def headline_markdown(result: PipelineResult | None, scan_label: str, run_note: 
     text = f"### Verdict: {verdict_word(result)}\n\n**{scan_label}**"
     if result.decision.doors:
         d = result.decision.doors[0]
-        text += f" · plane {d.plane_id}: {d.width_m:.2f} m × {d.height_m:.2f} m"
+        text += f" · plane {d.plane_id}: {d.size_text().replace(' x ', ' × ')}"
     if run_note:
         text += f"\n\n<small>{run_note}</small>"
     return text
@@ -350,7 +350,7 @@ def verdict_markdown(result: PipelineResult, max_tables: int = MAX_CANDIDATE_TAB
         role = d.roles.get(c.plane_id, "")
         status = "passes every rule" if c.is_door else f"fails rule {_first_fail(c)}"
         lines += [
-            f"**Plane {c.plane_id}** ({role}, {status}): {c.width_m:.2f} m × {c.height_m:.2f} m",
+            f"**Plane {c.plane_id}** ({role}, {status}): {c.size_text().replace(' x ', ' × ')}",
             "",
         ]
         lines += [rule_table(c), ""]
@@ -421,7 +421,7 @@ def plane_details_markdown(result: PipelineResult, plane_id: int) -> str:
         verdict = "passes every rule" if cand.is_door else f"fails rule {_first_fail(cand)}"
         lines += [
             f"Door candidate: {verdict}; "
-            f"walls: {walls or 'none'}; size estimate {cand.width_m:.2f} × {cand.height_m:.2f} m",
+            f"walls: {walls or 'none'}; size {cand.size_text().replace(' x ', ' × ')}",
             "",
             rule_table(cand, detail=True),
         ]

@@ -59,6 +59,7 @@ def _human(report: dict[str, object]) -> str:
             + (f", clipped {'/'.join(cl)}" if cl else "")
         )
     lines.append(f"  {report['reason']}")
+    lines += [f"  note: {n}" for n in report.get("notes", [])]  # type: ignore[attr-defined]
     lines.append(
         f"  heading {report['heading_deg']:.1f}° ({report['heading_source']}), "
         f"{report['n_planes']} planes, {report['timings_ms']['total']:.0f} ms"  # type: ignore[index]

@@ -435,8 +435,8 @@ def cmd_app(args: argparse.Namespace) -> int:
         raise RbcddError(
             f"the browser app needs {exc.name}, which is not installed: pip install {package}"
         ) from None
-    if not 1 <= args.port <= 65535:
-        raise ParamError(f"--port must be in [1, 65535]; got {args.port}")
+    if not 0 <= args.port <= 65535:
+        raise ParamError(f"--port must be in [0, 65535] (0 picks a free one); got {args.port}")
     argv = [] if args.target is None else [args.target]
     argv += ["--host", args.host, "--port", str(args.port)]
     if args.eval is not None:

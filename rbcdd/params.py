@@ -6,7 +6,7 @@ generated from that metadata, so a new threshold is one field.
 
 Defaults are the method's values (neighbours 30, smoothness 3 degrees, curvature 1.0, RANSAC
 distance 0.01 m, door 0.9 m x 2.0 m) where the paper gives them; the rest are documented
-choices (README, "Parameters").
+choices (README, "Using it" and "How it decides"; the sweeps under "Accuracy").
 """
 
 from __future__ import annotations

@@ -134,6 +134,19 @@ class Candidate:
     def first_failure(self) -> Check | None:
         return next((c for c in self.checks if not c.passed), None)
 
+    def size_text(self) -> str:
+        """``0.92 m x 2.00 m``; a size whose edge was clipped is the nominal one brought into
+        the interval of sizes consistent with what was seen, and says so:
+        ``0.90 m x 2.00 m (estimated: width in 0.86-1.22 m, height 1.56 m or more)``."""
+        est = []
+        for name, (lo, hi) in (("width", self.width_interval), ("height", self.height_interval)):
+            if not math.isfinite(hi):
+                est.append(f"{name} {lo:.2f} m or more")
+            elif hi - lo > 0.005:
+                est.append(f"{name} in {lo:.2f}-{hi:.2f} m")
+        text = f"{self.width_m:.2f} m x {self.height_m:.2f} m"
+        return f"{text} (estimated: {', '.join(est)})" if est else text
+
 
 @dataclass(frozen=True)
 class Decision:
@@ -290,10 +303,7 @@ def decide(
     roles = _roles(planes.planes, results, walls, horizontal, ext)
     if doors:
         d = doors[0]
-        reason = (
-            f"closed door: plane {d.plane_id} passes all four rules "
-            f"({d.width_m:.2f} m x {d.height_m:.2f} m)"
-        )
+        reason = f"closed door: plane {d.plane_id} passes all four rules ({d.size_text()})"
     elif not vertical:
         reason = "no closed door: no vertical plane in view"
     elif not results:
@@ -915,7 +925,8 @@ def _evaluate(
                 f"bottom edge {gap:+.2f} m from the floor",
             )
         )
-    # best estimates of size and centre: the nominal size, clamped to what was seen
+    # best estimates of size and centre: the nominal size, clamped to what was seen (the
+    # measured size where both edges were seen)
     width = _clamp(params.door_width_m, w_lo, w_hi)
     height = _clamp(params.door_height_m, h_lo, h_hi)
     a_l, a_r = half[0], -half[0]

@@ -32,6 +32,10 @@ MAX_POINTS = 20_000_000
 """Largest number of points a file may declare; larger files are refused before decoding."""
 
 MAX_WORKING_POINTS = 640 * 480
+# a scan read as body frame looks optical when fewer returns than this share lie ahead of the
+# sensor and more than this share above it
+_OPTICAL_AHEAD = 0.8
+_OPTICAL_ABOVE = 0.95
 """Unorganized clouds above this are subsampled (deterministically) to bound the work: one frame
 of the method's camera. (The kNN path takes ~10 s and 1.5 GB here; at 2 million, 90 s and 9 GB.)"""
 
@@ -608,6 +612,25 @@ def load_scan(
     )
 
 
+def wrap_deg(angle: float) -> float:
+    """An angle in degrees brought into [-180, 180) (a robot's yaw may run on past a turn)."""
+    return (angle + 180.0) % 360.0 - 180.0
+
+
+def _looks_optical(pts: np.ndarray) -> bool:
+    """Whether body-frame points look like an optical frame's: a camera's returns lie in front
+    of it (x > 0), with the floor below; an optical frame read as body puts x to the right
+    (half behind) and z forward (nearly all above)."""
+    flat = pts.reshape(-1, 3)
+    flat = flat[:: max(1, len(flat) // 20000)]
+    flat = flat[np.isfinite(flat).all(axis=1)]
+    if len(flat) < 100:
+        return False
+    ahead = float(np.mean(flat[:, 0] > 0.0))
+    above = float(np.mean(flat[:, 2] > 0.0))
+    return ahead < _OPTICAL_AHEAD and above > _OPTICAL_ABOVE
+
+
 def make_scan(
     xyz: np.ndarray,
     *,
@@ -648,10 +671,17 @@ def make_scan(
             rgb = rgb[idx] if rgb is not None else None
     if heading_deg is not None and not _finite(heading_deg):
         raise ScanError(f"heading {heading_deg} is not a finite number of degrees")
+    if frame == "body" and _looks_optical(pts):
+        notes = (
+            *notes,
+            "this looks like a camera optical frame (z forward, as OpenNI and PCL store "
+            "captures: most points lie above the sensor, half of them behind it), read as the "
+            'body frame; if so, give --frame optical or "frame": "optical" in the sidecar',
+        )
     return Scan(
         points=np.ascontiguousarray(pts, dtype=np.float32),
         source_frame=frame,
-        heading_deg=None if heading_deg is None else float(heading_deg),
+        heading_deg=None if heading_deg is None else wrap_deg(float(heading_deg)),
         heading_source=heading_source if heading_deg is not None else None,
         sidecar=dict(sidecar or {}),
         rgb=rgb,

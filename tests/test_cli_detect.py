@@ -180,6 +180,22 @@ def test_human_output(tmp_path: Path) -> None:
     assert lines[0] == f"{OFFICE}: CLOSED DOOR"
     assert any(line.strip().startswith("door at (") and " m x " in line for line in lines)
     assert "(estimated)" in lines[-1] and lines[-1].rstrip().endswith(" ms")
+    # what loading and alignment did, as in the JSON's notes
+    (r,) = reports(run(["detect", "--json", str(OFFICE)])[1])
+    assert r["notes"] and [f"  note: {n}" for n in r["notes"]] == [
+        line for line in lines if line.startswith("  note: ")
+    ]
+    assert "estimated: width" in out  # the size is the nominal one within what was seen
+
+
+def test_an_optical_capture_read_as_body_frame_gets_a_note(tmp_path: Path) -> None:
+    shutil.copy(OFFICE, tmp_path / "office.pcd")  # without its sidecar's "frame": "optical"
+    _, out, _ = run(["detect", "--json", str(tmp_path / "office.pcd")])
+    (r,) = reports(out)
+    assert any("optical frame" in n for n in r["notes"])
+    _, out, _ = run(["detect", "--json", "--frame", "optical", str(tmp_path / "office.pcd")])
+    (r,) = reports(out)
+    assert r["closed_door"] and not any("optical frame" in n for n in r["notes"])
 
 
 # --------------------------------------------------------------------------------------------

@@ -293,11 +293,14 @@ def test_app_hands_over_to_the_server(
     monkeypatch.setitem(sys.modules, "app.server", fake)
     assert main(["app", "scan.pcd", "--port", "9000"]) == 0
     assert main(["app", "--host", "0.0.0.0", "--eval", "r.json", "--max-upload-mb", "8"]) == 0
+    assert main(["app", "--port", "0"]) == 0  # the server picks a free port
     assert seen == [
         ["scan.pcd", "--host", "127.0.0.1", "--port", "9000", "--max-upload-mb", "64.0"],
         ["--host", "0.0.0.0", "--port", "8080", "--eval", "r.json", "--max-upload-mb", "8.0"],
+        ["--host", "127.0.0.1", "--port", "0", "--max-upload-mb", "64.0"],
     ]
-    assert "--port must be in [1, 65535]" in _one_line_error(capsys, ["app", "--port", "0"])
+    for bad in ("-1", "65536"):
+        assert "--port must be in [0, 65535]" in _one_line_error(capsys, ["app", "--port", bad])
 
 
 def test_app_missing_is_a_clear_error(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -534,3 +535,11 @@ def test_no_depth_is_measured_from_a_wall_across_the_plane() -> None:
     assert across
     for c in across:
         assert c.checks[2].value is None or abs(c.checks[2].value) < 1.0
+
+
+def test_a_size_says_when_it_is_estimated_and_within_what() -> None:
+    c = _run().decision.doors[0]
+    measured = dataclasses.replace(c, width_interval=(0.92, 0.92), height_interval=(2.0, 2.0))
+    assert measured.size_text() == f"{c.width_m:.2f} m x {c.height_m:.2f} m"
+    clipped = dataclasses.replace(c, width_interval=(0.86, 1.22), height_interval=(1.56, math.inf))
+    assert clipped.size_text().endswith("(estimated: width in 0.86-1.22 m, height 1.56 m or more)")

@@ -876,3 +876,10 @@ def test_fuzz_seeds_are_valid_scans(fuzz_file: Path) -> None:
     for encoding, data in SEEDS.items():
         fuzz_file.write_bytes(data)
         assert load_scan(fuzz_file).points.shape == (10, 15, 3), encoding
+
+
+@pytest.mark.parametrize(("given", "wrapped"), [(700.0, -20.0), (-200.0, 160.0), (180.0, -180.0)])
+def test_a_heading_past_a_turn_is_brought_into_range(given: float, wrapped: float) -> None:
+    pts = np.random.default_rng(0).uniform([1.0, -1.0, -1.0], [3.0, 1.0, 1.0], (2000, 3))
+    s = make_scan(pts, heading_deg=given, heading_source="cli")
+    assert s.heading_deg == pytest.approx(wrapped)
