@@ -264,6 +264,9 @@ def load_report_bytes(content: bytes, source: str) -> EvalReport:
     return parse_report(data, source)
 
 
+HEATMAP_MIN_RATE = 0.5  # the colour scale's lower end (a rate below it is as red as it)
+
+
 def heatmap_figure(report: EvalReport) -> Any:
     """A plotly heatmap of detection rate, angle region (rows) × distance band (columns)."""
     try:
@@ -285,7 +288,7 @@ def heatmap_figure(report: EvalReport) -> Any:
             y=[f"{r}°" for r in report.regions],
             text=text,
             texttemplate="%{text}",
-            zmin=0.0,
+            zmin=HEATMAP_MIN_RATE,  # as `rbcdd eval --plot`: the differences that matter show
             zmax=1.0,
             colorscale="RdYlGn",
             colorbar={"title": "rate", "thickness": 10},

@@ -431,7 +431,8 @@ def plane_details_markdown(result: PipelineResult, plane_id: int) -> str:
 def scan_markdown(result: PipelineResult, label: str) -> str:
     """What was loaded: shape, frame, heading source, what the loader and alignment noted."""
     s = result.scan
-    shape = "×".join(str(x) for x in s.points.shape[:-1])
+    # width x height, as cameras and the method give it (the array is rows x columns)
+    shape = "×".join(str(x) for x in s.points.shape[-2::-1])
     lines = [
         f"**{label}**: {shape} points ({'organized' if s.organized else 'unorganized'}), "
         f"{s.source_frame} frame, {'RGB' if s.rgb is not None else 'no colour'}",

@@ -379,7 +379,7 @@ class DebuggerApp:
             if new == self._params:
                 return
             self._params = new
-            self._submit(f"{dotted} = {value}")
+            self._submit(f"{dotted} = {'(the scan’s own)' if value is None else value}")
 
     def _control_error(self, spec: panels.ControlSpec, message: str) -> None:
         self.notify("Invalid parameter", message)
@@ -553,7 +553,11 @@ class DebuggerApp:
         self.report_md.content = (
             f"**{name}**: {n_cells} cells"
             + ("" if rate is None else f", detection rate {rate:.0%}")
-            + f", {len(report.wrong)} wrong verdicts (click one to load it)"
+            + (
+                f", {len(report.wrong)} wrong verdicts (click one to load it)"
+                if report.wrong
+                else ", no wrong verdicts"
+            )
         )
         if n_cells:
             fig = heatmap_figure(report)
@@ -697,7 +701,12 @@ class DebuggerApp:
             self.verdict_md.content = verdict
             self.timings_md.content = timings
             self.scan_md.content = scan_info
-            self.status.content = f"✓ ready · total {result.timings_ms.get('total', 0.0):.0f} ms"
+            ran = sum(result.timings_ms.get(stage, 0.0) for stage in result.recomputed)
+            self.status.content = (
+                f"✓ ready · this run {ran:.0f} ms ({', '.join(result.recomputed)})"
+                if result.recomputed
+                else "✓ ready · nothing to recompute"
+            )
             if tuple(self.scan_pick.options) != tuple(self._sources):
                 self.scan_pick.options = tuple(self._sources)
             if self.scan_pick.value != label:

@@ -293,6 +293,8 @@ def truth_from_sidecar(side: Mapping[str, Any]) -> Truth:
     """
     label = side.get("label")
     closed = side.get("closed_door")
+    if not side:
+        raise ScanError("no ground truth: no sidecar NAME.json beside the scan, or an empty one")
     if label is None and closed is None:
         raise ScanError("no ground truth: the sidecar has neither 'label' nor 'closed_door'")
     if label is not None and not isinstance(label, str):

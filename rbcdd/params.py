@@ -74,7 +74,9 @@ class _Validated:
                 # math.isfinite on a huge int overflows; the comparison alone refuses it
                 if (isinstance(value, float) and not math.isfinite(value)) or not lo <= value <= hi:
                     raise ParamError(
-                        f"{name} must be in [{lo}, {hi}] {meta['unit']}; got {value!r}"
+                        f"{name} must be in [{lo}, {hi}]"
+                        + (f" {meta['unit']}" if meta["unit"] else "")
+                        + f"; got {value!r}"
                     )
                 if is_int and not isinstance(value, int):
                     object.__setattr__(self, f.name, int(value))
@@ -255,10 +257,17 @@ class RuleParams(_Validated):
         0.35, 0.0, 2.0, "m", "rule 3: largest depth of the door behind the wall", 0.01
     )
     door_width_m: float = _num(0.9, 0.1, 5.0, "m", "rule 4: nominal door width (0.9 m)", 0.01)
-    width_tol_m: float = _num(0.2, 0.0, 2.0, "m", "rule 4: tolerance on the width", 0.01)
+    width_tol_m: float = _num(
+        0.2, 0.0, 2.0, "m", "rule 4: tolerance on the width (below door_width_m)", 0.01
+    )
     door_height_m: float = _num(2.0, 0.1, 5.0, "m", "rule 4: nominal door height (2.0 m)", 0.01)
     height_tol_m: float = _num(
-        0.25, 0.0, 2.0, "m", "rule 4: tolerance on the height (leaves run 1.98 to 2.13 m)", 0.01
+        0.25,
+        0.0,
+        2.0,
+        "m",
+        "rule 4: tolerance on the height (leaves run 1.98 to 2.13 m; below door_height_m)",
+        0.01,
     )
     min_door_points: int = _num(
         150, 1, 100000, "points", "smallest plane considered a candidate", 10
@@ -346,6 +355,16 @@ class Params:
         sections: dict[str, Any] = {}
         for section, values in data.items():
             if section not in STAGE_PARAMS:
+                owners = [
+                    name
+                    for name, klass in STAGE_PARAMS.items()
+                    if section in {f.name for f in dataclasses.fields(klass)}  # type: ignore[arg-type]
+                ]
+                if owners and not isinstance(values, dict):
+                    raise ParamError(
+                        f"{section} = ... must sit under its section: [{owners[0]}] "
+                        f"(as {owners[0]}.{section})"
+                    )
                 raise ParamError(f"unknown section [{section}]; known: {', '.join(STAGE_PARAMS)}")
             if not isinstance(values, dict):
                 raise ParamError(f"[{section}] must be a table of key = value")

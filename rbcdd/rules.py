@@ -51,6 +51,7 @@ _MAX_WALL_SAMPLES = 4000
 _JAMB_COS = math.cos(math.radians(30.0))
 _RECESS_COS = math.cos(math.radians(45.0))  # walls this near parallel to a plane bound its depth
 _FLOOR_BELOW_M = 0.3  # a horizontal plane this far below the sensor is floor, not a table top
+_FLOOR_ROLE_TOL_M = 0.1  # pieces of floor within this of the floor's height share its role
 # returns in no plane that extend a wall's plane: within max(factor x its inlier distance, min)
 _EXTENSION_TOL_FACTOR = 2.5
 _EXTENSION_TOL_MIN_M = 0.02
@@ -300,7 +301,8 @@ def decide(
     ]
     results.sort(key=lambda c: (-c.n_passed, -planes.planes[c.plane_id].n_points))
     doors = tuple(c for c in results if c.is_door)
-    roles = _roles(planes.planes, results, walls, horizontal, ext)
+    floor_z = None if floor is None else float(floor.centroid[2])
+    roles = _roles(planes.planes, results, walls, horizontal, ext, floor_z)
     if doors:
         d = doors[0]
         reason = f"closed door: plane {d.plane_id} passes all four rules ({d.size_text()})"
@@ -904,8 +906,8 @@ def _evaluate(
                 gap <= params.max_floor_gap_m,
                 params.max_floor_gap_m - gap,
                 "m",
-                f"bottom edge hidden by the wall face {gap:+.2f} m above the floor "
-                f"(after {hidden:.2f} m it can hide)",
+                f"bottom edge hidden by the wall face (a sill): {gap:+.2f} m above the floor "
+                f"once the {hidden:.2f} m such an edge can hide is allowed for",
             )
         )
     elif e.clipped.get("bottom") or floor_z is None:
@@ -922,7 +924,7 @@ def _evaluate(
                 abs(gap) <= params.max_floor_gap_m,
                 params.max_floor_gap_m - abs(gap),
                 "m",
-                f"bottom edge {gap:+.2f} m from the floor",
+                f"bottom edge {gap:+.2f} m from the floor (within ±{params.max_floor_gap_m:g} m)",
             )
         )
     # best estimates of size and centre: the nominal size, clamped to what was seen (the
@@ -969,7 +971,10 @@ def _roles(
     walls: list[Plane],
     horizontal: set[int],
     ext: dict[int, Extent],
+    floor_z: float | None,
 ) -> dict[int, str]:
+    """Each plane's role for people; a horizontal plane is "floor" when level with the floor
+    the rules stood doors on (within ``_FLOOR_ROLE_TOL_M``), not a table top above it."""
     roles: dict[int, str] = {}
     wall_ids = {w.id for w in walls}
     support = {i for c in cands for i in (c.wall_left, c.wall_right) if i is not None}
@@ -979,7 +984,8 @@ def _roles(
         if p.id in door_ids:
             roles[p.id] = "door"
         elif p.id in horizontal:
-            roles[p.id] = "floor" if p.centroid[2] < 0 else "rejected"
+            level = floor_z is not None and abs(p.centroid[2] - floor_z) < _FLOOR_ROLE_TOL_M
+            roles[p.id] = "floor" if level else "rejected"
         elif p.id in support or (
             p.id in wall_ids and not any(c.plane_id == p.id and c.n_passed >= 3 for c in cands)
         ):

@@ -279,7 +279,8 @@ def test_truth_from_sidecar_derives_cells() -> None:
 @pytest.mark.parametrize(
     ("side", "message"),
     [
-        ({}, "no ground truth"),
+        ({}, "no ground truth: no sidecar"),
+        ({"heading_deg": 3.0}, "no ground truth: the sidecar has neither"),
         ({"label": 3}, "label must be a string"),
         ({"closed_door": "yes"}, "closed_door must be true or false"),
         ({"label": "wall", "closed_door": True}, "contradicts"),

@@ -329,6 +329,8 @@ def test_toml_may_give_some_keys_only() -> None:
     [
         ("[segmentation]\nmode = 'fast'\n", f"unknown section [segmentation]; known: {SECTIONS}"),
         ("[rules]\ndoor_widht_m = 1.0\n", "unknown parameter rules.door_widht_m; known: "),
+        ("width_tol_m = 0.1\n", "width_tol_m = ... must sit under its section: [rules]"),
+        ("[planes]\nseed = -4\n", "planes.seed must be in [0, 2147483647]; got -4"),
         (
             "[rules]\ndoor_width_m = '0.9'\n",
             "rules.door_width_m must be a number in [0.1, 5.0]; got '0.9'",

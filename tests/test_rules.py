@@ -367,6 +367,7 @@ def test_the_floor_is_the_lowest_horizontal_plane_not_the_largest() -> None:
     assert d.closed_door, d.reason
     on_floor = next(k for k in d.doors[0].checks if k.name == "on_floor")
     assert on_floor.value is not None and abs(on_floor.value) < 0.05
+    assert d.roles[tops[0].id] == "floor" and d.roles[tops[-1].id] == "rejected"  # the table
 
 
 def _bookcase(with_wall_beside: bool = True) -> list[Rect]:
