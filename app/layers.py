@@ -63,6 +63,13 @@ ROLE_COLORS: dict[str, tuple[int, int, int]] = {
 }
 """Box colour per role; the door is the one saturated green."""
 
+LEGEND_MARKDOWN = (
+    "**Box colours**: 🟩 door · 🟧 door candidate · 🟦 wall · 🟪 frame · 🟫 floor · "
+    "⬜ rejected (grey). Clouds without colour are coloured by range, near blue to far red; "
+    "normals by direction (x red, y green, z blue); segments and planes one colour each."
+)
+"""The Scene tab's key to the colours above and to the clouds' colourings."""
+
 ROLE_OPACITY: dict[str, float] = {
     "door": 0.65,
     "door_candidate": 0.35,
@@ -379,7 +386,7 @@ def verdict_text(result: PipelineResult, scan_label: str) -> str:
     d = result.decision
     if d.closed_door:
         door = d.doors[0]
-        size = door.size_text().replace(" x ", " × ")
+        size = door.size_text(brief=True).replace(" x ", " × ")
         return f"{scan_label}: CLOSED DOOR (plane {door.plane_id}, {size})"
     return f"{scan_label}: no closed door"
 
@@ -723,6 +730,9 @@ class SceneLayers:
             return {n: len(h.points) for n, h in self._clouds.items()}
 
 
+_FRAME_MARGIN = 1.1  # camera distance per metre of the scan's extent (a view about 50° tall)
+
+
 def _camera_for(cloud: Cloud) -> tuple[np.ndarray, np.ndarray]:
     """A viewpoint behind and above the sensor looking at the middle of the scan."""
     if len(cloud.points) == 0:
@@ -732,4 +742,12 @@ def _camera_for(cloud: Cloud) -> tuple[np.ndarray, np.ndarray]:
     # aim a little right of the middle: the control panel covers the right of the view
     look[1] -= 0.12 * max(look[0], 1.0)
     position = np.array([-0.4, 0.0, 0.3 + 0.3 * look[2]])
+    # back away along the line of view until the scan's height (and most of its width: the
+    # panel covers the right of the view) fits: a near wall 3 m tall filled the view
+    lo, hi = np.percentile(pts, [2, 98], axis=0)
+    need = _FRAME_MARGIN * max(float(hi[2] - lo[2]), 0.6 * float(hi[1] - lo[1]))
+    view = look - position
+    dist = float(np.linalg.norm(view))
+    if dist > 1e-6 and dist < need:
+        position = look - view * (need / dist)
     return position, look

@@ -327,7 +327,7 @@ def headline_markdown(result: PipelineResult | None, scan_label: str, run_note: 
     text = f"### Verdict: {verdict_word(result)}\n\n**{scan_label}**"
     if result.decision.doors:
         d = result.decision.doors[0]
-        text += f" · plane {d.plane_id}: {d.size_text().replace(' x ', ' × ')}"
+        text += f" · plane {d.plane_id}: {d.size_text(brief=True).replace(' x ', ' × ')}"
     if run_note:
         text += f"\n\n<small>{run_note}</small>"
     return text
@@ -350,7 +350,8 @@ def verdict_markdown(result: PipelineResult, max_tables: int = MAX_CANDIDATE_TAB
         role = d.roles.get(c.plane_id, "")
         status = "passes every rule" if c.is_door else f"fails rule {_first_fail(c)}"
         lines += [
-            f"**Plane {c.plane_id}** ({role}, {status}): {c.size_text().replace(' x ', ' × ')}",
+            f"**Plane {c.plane_id}** ({role}, {status}): "
+            + c.size_text(brief=not c.is_door).replace(" x ", " × "),
             "",
         ]
         lines += [rule_table(c), ""]

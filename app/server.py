@@ -56,7 +56,7 @@ from app.failures import (
     load_report_bytes,
     resolve_file,
 )
-from app.layers import LAYER_TITLES, LAYERS, LayerPlan, SceneLayers
+from app.layers import LAYER_TITLES, LAYERS, LEGEND_MARKDOWN, LayerPlan, SceneLayers
 from app.scenario import Scenario, protocol_sample_scan, scenario_scan, simulator
 from app.sources import (
     ASSETS_DIR,
@@ -264,6 +264,7 @@ class DebuggerApp:
                     for name in LAYERS
                 }
                 self.toggles["labels"] = gui.add_checkbox("box labels", True)
+                gui.add_markdown(LEGEND_MARKDOWN)
             with gui.add_folder("Snapshot"):
                 snap_viser = gui.add_button("Save scene (.viser)")
                 snap_html = gui.add_button("Save scene (HTML)")

@@ -135,10 +135,11 @@ class Candidate:
     def first_failure(self) -> Check | None:
         return next((c for c in self.checks if not c.passed), None)
 
-    def size_text(self) -> str:
+    def size_text(self, brief: bool = False) -> str:
         """``0.92 m x 2.00 m``; a size whose edge was clipped is the nominal one brought into
         the interval of sizes consistent with what was seen, and says so:
-        ``0.90 m x 2.00 m (estimated: width in 0.86-1.22 m, height 1.56 m or more)``."""
+        ``0.90 m x 2.00 m (estimated: width in 0.86-1.22 m, height 1.56 m or more)``, or
+        ``brief``, ``0.90 m x 2.00 m (estimated)``."""
         est = []
         for name, (lo, hi) in (("width", self.width_interval), ("height", self.height_interval)):
             if not math.isfinite(hi):
@@ -146,7 +147,9 @@ class Candidate:
             elif hi - lo > 0.005:
                 est.append(f"{name} in {lo:.2f}-{hi:.2f} m")
         text = f"{self.width_m:.2f} m x {self.height_m:.2f} m"
-        return f"{text} (estimated: {', '.join(est)})" if est else text
+        if not est:
+            return text
+        return f"{text} (estimated)" if brief else f"{text} (estimated: {', '.join(est)})"
 
 
 @dataclass(frozen=True)

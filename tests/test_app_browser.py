@@ -314,7 +314,7 @@ def test_loading_another_scan_updates_everything(page: Any, app: AppHandle) -> N
     }
     assert set(shown.plan.clouds) | set(shown.plan.pending) == set(CLOUD_DEPS)
     assert NO_DOOR.name in headline(page)
-    wait_text(page, f"{NO_DOOR.name}: 480×640 points")
+    wait_text(page, f"{NO_DOOR.name}: 640×480 points")
     open_tab(page, "Verdict")
     wait_text(page, shown.result.decision.reason)
     close_notifications(page)

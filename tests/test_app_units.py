@@ -769,3 +769,18 @@ def test_scenario_tab_and_protocol_samples_load_in_the_app(running_app: AppHandl
     assert app.shown is not None and app.shown.result.scan.sidecar["name"] == "closed_00128"
     app.load_source(app._sources["office1.pcd"])
     _drain(running_app)
+
+
+def test_a_new_scan_is_framed_whole_near_or_far() -> None:
+    from app.layers import Cloud, _camera_for
+
+    def wall(x: float) -> Cloud:
+        y, z = np.meshgrid(np.linspace(-2.0, 2.0, 60), np.linspace(-1.0, 2.0, 60))
+        pts = np.stack([np.full(y.size, x), y.ravel(), z.ravel()], axis=1).astype(np.float32)
+        return Cloud(pts, np.zeros((len(pts), 3), np.uint8))
+
+    pos, look = _camera_for(wall(2.0))  # 3 m tall, 2 m ahead: the camera backs away
+    assert np.linalg.norm(look - pos) == pytest.approx(1.1 * 3.0, rel=0.05)
+    assert pos[0] < -0.4
+    pos, look = _camera_for(wall(6.0))  # far enough already: just behind the sensor
+    np.testing.assert_allclose(pos[:2], [-0.4, 0.0])

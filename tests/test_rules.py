@@ -544,3 +544,5 @@ def test_a_size_says_when_it_is_estimated_and_within_what() -> None:
     assert measured.size_text() == f"{c.width_m:.2f} m x {c.height_m:.2f} m"
     clipped = dataclasses.replace(c, width_interval=(0.86, 1.22), height_interval=(1.56, math.inf))
     assert clipped.size_text().endswith("(estimated: width in 0.86-1.22 m, height 1.56 m or more)")
+    assert clipped.size_text(brief=True).endswith(" m (estimated)")
+    assert measured.size_text(brief=True) == measured.size_text()
