@@ -170,6 +170,11 @@ class SegmentParams(_Validated):
         0.0005,
     )
     split_layers: bool = _flag(True, "split a region holding two parallel layers (a recess) in two")
+    robust_layers: bool = _flag(
+        False,
+        "split layers along the dominant layer's plane, on robust spreads (finds leaves 3-5 cm "
+        "deep in wide walls; about 5 ms slower)",
+    )
     layer_gap_m: float = _num(
         0.02, 0.0, 0.5, "m", "least offset between layers that are split", 0.005
     )

@@ -44,8 +44,15 @@ _FACING_BIN_M = 0.005  # histogram bin of the left-over points' x
 _FACING_MAX_LAYERS = 12  # peaks examined
 _FACING_MIN_OBLIQUE_DEG = 55.0  # least angle of a ray from the x axis for a facing layer
 _SPLIT_SEPARATION = 3.0  # Ashman's D between the two layers' smoothed offsets
+_MAD_TO_SIGMA = 1.4826  # a normal distribution's standard deviation per median absolute deviation
 _MEDIAN_SAMPLES = 2000
-_MAX_SPLIT_DEPTH = 3  # a region is parted at most this many times over (up to 8 layers)
+_MAX_SPLIT_DEPTH = 3
+_NORMAL_REFITS = 2  # least-squares refits of a region's dominant layer
+_REFIT_COS = math.cos(math.radians(20.0))  # a dominant layer lies this near the median normal
+_LAYER_HYPOTHESES = 32  # planes through three points tried for a region's dominant layer
+_LAYER_SAMPLES = 500  # points each of them is scored on
+_REEXAMINE_POINTS = 5000  # a part this large is examined for layers again in any case
+_REFIT_POINTS = 4000  # points a dominant layer's plane is refitted to  # a region is parted at most this many times over (up to 8 layers)
 
 
 @dataclass(frozen=True)
@@ -411,7 +418,8 @@ def _split_layers_grid(
     Offsets are taken along the median of the region's point normals: both layers share it,
     while a plane fitted to the points tilts to pass between the layers. A region can hold
     more than two layers (a wall, the leaf recessed in it, and a strip of something else that
-    leaked in), and one threshold parts only two: each part that still shows a step is
+    leaked in, the ceiling beyond a corner the normals rounded), and one threshold parts only
+    two: each part that still shows a step (and with ``robust_layers`` each large part) is
     examined again, up to ``_MAX_SPLIT_DEPTH`` times.
     """
     n = int(labels.max()) + 1
@@ -436,18 +444,21 @@ def _split_layers_grid(
             found = _two_layers(pts[sl], nrm[sl], mask, params)
             if found is None:
                 continue
-            layers, smooth = found
             block = out[sl]
             block[mask] = -1
+            layers, smooth = found
             for layer in layers:
                 comp, k = ndimage.label(layer, structure=np.ones((3, 3)))
                 for c in range(1, k + 1):
                     part = comp == c
                     if part.sum() >= params.min_region_size:
                         block[part] = next_id
-                        # examined again (offsets and smoothing of its own) only when the
-                        # offsets at hand already show a further step in it
-                        if _parts(smooth[part], params) is not None:
+                        # examined again (offsets of its own) when the offsets at hand already
+                        # show a further step in it, or (robust_layers) when it is large: a wall
+                        # and the leaf in it can hide behind the step to a ceiling beyond them
+                        if (
+                            params.robust_layers and np.count_nonzero(part) >= _REEXAMINE_POINTS
+                        ) or _parts(smooth[part], params) is not None:
                             created.append(next_id)
                         next_id += 1
             out[sl] = block
@@ -460,36 +471,108 @@ def _two_layers(
     block_pts: np.ndarray, block_nrm: np.ndarray, mask: np.ndarray, params: SegmentParams
 ) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray] | None:
     """The near and far layer (masks) of the region ``mask`` in an image block, and the
-    smoothed offsets that parted them; None when its offsets along the median normal do not
-    part into two well separated groups."""
+    smoothed offsets that parted them; None when its offsets do not part into two well
+    separated groups.
+
+    Offsets are taken along the median of the points' normals, which both layers share (a
+    plane fitted to all the points tilts to pass between the layers). On quantized depth that
+    median can be off by half a degree, and over a wall 4 m wide it spreads the wall's own
+    offsets evenly over 4 cm, past a leaf recessed 4 cm behind it (and Otsu's threshold then
+    cuts the wall itself). With ``robust_layers`` the offsets along the median are smoothed
+    (:func:`_smoothed_offsets`), the points moved to them, and the plane that best holds
+    those within half ``layer_gap_m`` (:func:`_dominant_normal`) gives the normal instead.
+    """
     inside = block_pts[mask]
     # the median normal of a few thousand of the region's points is its median normal
     n_r = np.median(block_nrm[mask][:: max(1, len(inside) // _MEDIAN_SAMPLES)], axis=0)
     n_r /= max(float(np.linalg.norm(n_r)), 1e-12)
-    off = np.zeros(mask.shape)
-    off[mask] = (inside - inside.mean(axis=0)) @ n_r
-    # smoothing the offsets over a small window keeps a step and averages away the noise
+    centred = inside - inside.mean(axis=0)
     m = mask.astype(np.float64)
-    num = ndimage.uniform_filter(off * m, size=5, mode="constant")
-    den = ndimage.uniform_filter(m, size=5, mode="constant")
-    smooth = np.where(mask, num / np.maximum(den, 1e-9), 0.0)
-    t = _parts(smooth[mask], params)
+    den = np.maximum(ndimage.uniform_filter(m, size=5, mode="constant"), 1e-9)
+    vals = _smoothed_offsets(centred @ n_r, mask, m, den)
+    if params.robust_layers:
+        denoised = centred + (vals - centred @ n_r)[:, None] * n_r
+        n_d = _dominant_normal(denoised, n_r, 0.5 * params.layer_gap_m)
+        if n_d is not None:
+            vals = _smoothed_offsets(centred @ n_d, mask, m, den)
+    t = _parts(vals, params)
     if t is None:
         return None
+    smooth = np.zeros(mask.shape)
+    smooth[mask] = vals
     return (mask & (smooth <= t), mask & (smooth > t)), smooth
+
+
+def _smoothed_offsets(
+    off: np.ndarray, mask: np.ndarray, m: np.ndarray, den: np.ndarray
+) -> np.ndarray:
+    """The offsets ``off`` of a region's points (M,) averaged over 5 x 5 windows of its grid
+    ``mask`` (``m`` as floats, ``den`` the windows' point counts): a step stays, noise goes."""
+    grid = np.zeros(mask.shape)
+    grid[mask] = off
+    return (ndimage.uniform_filter(grid * m, size=5, mode="constant") / den)[mask]
+
+
+def _dominant_normal(pts: np.ndarray, guess: np.ndarray, band: float) -> np.ndarray | None:
+    """Normal (3,) of the plane that best holds points of ``pts`` (M, 3) within ``band`` (least
+    sum of squared distances truncated at ``band``: MSAC, Torr and Zisserman 2000), of
+    ``_LAYER_HYPOTHESES`` planes through three points within 20 degrees of ``guess``, refitted
+    by least squares to the points in its band (of ``_REFIT_POINTS`` or so spread over the
+    region); None when no hypothesis qualifies."""
+    if len(pts) < 3:
+        return None
+    rng = np.random.default_rng(len(pts))
+    sample = pts[rng.choice(len(pts), min(len(pts), _LAYER_SAMPLES), replace=False)]
+    tri = rng.integers(0, len(pts), size=(_LAYER_HYPOTHESES, 3))
+    normals = np.cross(pts[tri[:, 1]] - pts[tri[:, 0]], pts[tri[:, 2]] - pts[tri[:, 0]])
+    norms = np.linalg.norm(normals, axis=1)
+    ok = norms > 1e-12
+    normals = normals[ok] / norms[ok, None]
+    normals *= np.sign(normals @ guess)[:, None]
+    keep = normals @ guess > _REFIT_COS
+    if not keep.any():
+        return None
+    normals, origins = normals[keep], pts[tri[ok][keep, 0]]
+    offsets = -np.einsum("ij,ij->i", normals, origins)
+    # MSAC's truncated square, not a count: a plane tilted across two layers can hold as many
+    # points within the band as either layer's own plane, spread over it rather than on it
+    cost = np.minimum((sample @ normals.T + offsets) ** 2, band * band).sum(axis=0)
+    best = int(np.argmin(cost))
+    n, off = normals[best], float(offsets[best])
+    some = pts[:: max(1, len(pts) // _REFIT_POINTS)]
+    for _ in range(_NORMAL_REFITS):
+        on = some[np.abs(some @ n + off) < band]
+        if len(on) < 3:
+            return None
+        c = on.mean(axis=0)
+        _, vecs = np.linalg.eigh((on - c).T @ (on - c))
+        n = vecs[:, 0] if vecs[:, 0] @ guess >= 0 else -vecs[:, 0]
+        off = -float(n @ c)
+    return n
 
 
 def _parts(vals: np.ndarray, params: SegmentParams) -> float | None:
     """Otsu's threshold of smoothed offsets ``vals`` when it parts them into two groups of
-    ``min_region_size`` at least ``layer_gap_m`` and ``_SPLIT_SEPARATION`` apart, else None."""
+    ``min_region_size`` at least ``layer_gap_m`` and ``_SPLIT_SEPARATION`` apart (Ashman's D;
+    with ``robust_layers`` on medians, and spreads from median absolute deviations), else
+    None."""
     if len(vals) < 2 * params.min_region_size:
         return None
     t = _otsu(vals)
     lo, hi = vals[vals <= t], vals[vals > t]
     if len(lo) < params.min_region_size or len(hi) < params.min_region_size:
         return None
-    gap = float(hi.mean() - lo.mean())
-    spread = math.sqrt((lo.var() + hi.var()) / 2) + 1e-12
+    if params.robust_layers:
+        # medians and median absolute deviations: a region also holds the jamb's and the
+        # floor's points round its edges, whose offsets spread between and beyond the layers
+        m_lo, m_hi = float(np.median(lo)), float(np.median(hi))
+        s_lo = _MAD_TO_SIGMA * float(np.median(np.abs(lo - m_lo)))
+        s_hi = _MAD_TO_SIGMA * float(np.median(np.abs(hi - m_hi)))
+        gap = m_hi - m_lo
+        spread = math.sqrt((s_lo * s_lo + s_hi * s_hi) / 2) + 1e-12
+    else:
+        gap = float(hi.mean() - lo.mean())
+        spread = math.sqrt((lo.var() + hi.var()) / 2) + 1e-12
     if gap < params.layer_gap_m or gap / spread < _SPLIT_SEPARATION:
         return None
     return t

@@ -363,3 +363,46 @@ def test_a_facing_layer_that_continues_a_region_is_merged_with_it(
     monkeypatch.setattr(segment, "_merge", lambda pts, labels, pairs, params: (labels, 0))
     res = segment_planes(normals, SegmentParams())
     assert len(np.unique(res.labels[split["upper"] | split["lower"]])) > 1
+
+
+def _wide_wall(recess: float, normal_error_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """A wall 4 m wide and 2 m tall, 3 m away under 1 cm noise, with a leaf 0.9 m x 1.6 m
+    ``recess`` behind it near one end (the wall above it joins the two sides); every point's
+    normal off by ``normal_error_deg`` about z, as quantized depth biases window normals."""
+    h, w = 60, 200
+    rows, cols = np.mgrid[0:h, 0:w].astype(np.float64)
+    y, z = cols * 0.02, rows * 0.035
+    leaf = (y > 0.5) & (y < 1.4) & (z < 1.6)
+    depth = 3.0 + np.where(leaf, recess, 0.0) + np.random.default_rng(5).normal(0, 0.01, (h, w))
+    pts = np.stack([depth, y, z], axis=-1)
+    a = math.radians(normal_error_deg)
+    nrm = np.broadcast_to(np.array([-math.cos(a), math.sin(a), 0.0]), pts.shape).copy()
+    return pts, nrm
+
+
+def test_robust_layers_split_a_shallow_recess_off_a_wide_wall_whose_normals_are_off() -> None:
+    from rbcdd.segment import _split_layers_grid
+
+    # along the points' median normal, 0.6 degrees off, the wall's own offsets spread evenly
+    # over 4 cm, as far as the leaf lies behind it: the split must go along the wall's plane
+    pts, nrm = _wide_wall(0.04, 0.6)
+    params = SegmentParams(robust_layers=True)
+    labels, _ = _split_layers_grid(pts, nrm, np.zeros(pts.shape[:2], int), params)
+    leaf = np.unique(labels[3:40, 30:65])
+    wall = np.unique(np.concatenate([labels[:, :20].ravel(), labels[:, 75:].ravel()]))
+    assert len(leaf) == 1 and len(wall) == 1 and leaf[0] != wall[0]
+    # along the median alone (the default) the wall is cut across instead
+    labels, _ = _split_layers_grid(pts, nrm, np.zeros(pts.shape[:2], int), SegmentParams())
+    assert len(np.unique(np.concatenate([labels[:, :20].ravel(), labels[:, 75:].ravel()]))) > 1
+
+
+def test_a_wide_wall_whose_normals_are_off_is_not_cut_in_two_with_robust_layers() -> None:
+    from rbcdd.segment import _split_layers_grid
+
+    # the same wall without the leaf: an even 4 cm spread of offsets is no second layer
+    pts, nrm = _wide_wall(0.0, 0.6)
+    params = SegmentParams(robust_layers=True)
+    labels, splits = _split_layers_grid(pts, nrm, np.zeros(pts.shape[:2], int), params)
+    assert splits == 0 and (labels == 0).all()
+    _, splits = _split_layers_grid(pts, nrm, np.zeros(pts.shape[:2], int), SegmentParams())
+    assert splits == 1  # along the median alone (the default): cut in two
