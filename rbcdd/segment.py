@@ -44,15 +44,15 @@ _FACING_BIN_M = 0.005  # histogram bin of the left-over points' x
 _FACING_MAX_LAYERS = 12  # peaks examined
 _FACING_MIN_OBLIQUE_DEG = 55.0  # least angle of a ray from the x axis for a facing layer
 _SPLIT_SEPARATION = 3.0  # Ashman's D between the two layers' smoothed offsets
-_MAD_TO_SIGMA = 1.4826  # a normal distribution's standard deviation per median absolute deviation
+_MAD_TO_SIGMA = 1.4826  # a normal distribution's standard deviation per MAD
 _MEDIAN_SAMPLES = 2000
-_MAX_SPLIT_DEPTH = 3
+_MAX_SPLIT_DEPTH = 3  # a region is parted at most this many times over (up to 8 layers)
 _NORMAL_REFITS = 2  # least-squares refits of a region's dominant layer
 _REFIT_COS = math.cos(math.radians(20.0))  # a dominant layer lies this near the median normal
 _LAYER_HYPOTHESES = 32  # planes through three points tried for a region's dominant layer
 _LAYER_SAMPLES = 500  # points each of them is scored on
 _REEXAMINE_POINTS = 5000  # a part this large is examined for layers again in any case
-_REFIT_POINTS = 4000  # points a dominant layer's plane is refitted to  # a region is parted at most this many times over (up to 8 layers)
+_REFIT_POINTS = 4000  # points a dominant layer's plane is refitted to
 
 
 @dataclass(frozen=True)
