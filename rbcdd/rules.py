@@ -308,7 +308,7 @@ def decide(
     roles = _roles(planes.planes, results, walls, horizontal, ext, floor_z)
     if doors:
         d = doors[0]
-        reason = f"closed door: plane {d.plane_id} passes all four rules ({d.size_text()})"
+        reason = f"closed door: plane {d.plane_id} passes all four rules: {d.size_text()}"
     elif not vertical:
         reason = "no closed door: no vertical plane in view"
     elif not results:
@@ -927,7 +927,7 @@ def _evaluate(
                 abs(gap) <= params.max_floor_gap_m,
                 params.max_floor_gap_m - abs(gap),
                 "m",
-                f"bottom edge {gap:+.2f} m from the floor (within ±{params.max_floor_gap_m:g} m)",
+                f"bottom edge {gap:+.2f} m from the floor (±{params.max_floor_gap_m:g} m allowed)",
             )
         )
     # best estimates of size and centre: the nominal size, clamped to what was seen (the

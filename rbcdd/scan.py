@@ -32,12 +32,13 @@ MAX_POINTS = 20_000_000
 """Largest number of points a file may declare; larger files are refused before decoding."""
 
 MAX_WORKING_POINTS = 640 * 480
+"""Unorganized clouds above this are subsampled (deterministically) to bound the work: one frame
+of the method's camera. (The kNN path takes ~10 s and 1.5 GB here; at 2 million, 90 s and 9 GB.)"""
+
 # a scan read as body frame looks optical when fewer returns than this share lie ahead of the
 # sensor and more than this share above it
 _OPTICAL_AHEAD = 0.8
 _OPTICAL_ABOVE = 0.95
-"""Unorganized clouds above this are subsampled (deterministically) to bound the work: one frame
-of the method's camera. (The kNN path takes ~10 s and 1.5 GB here; at 2 million, 90 s and 9 GB.)"""
 
 MIN_VALID_POINTS = 100
 """Fewer finite points than this is not a scan the pipeline can say anything about."""
