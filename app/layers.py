@@ -386,7 +386,7 @@ def verdict_text(result: PipelineResult, scan_label: str) -> str:
     d = result.decision
     if d.closed_door:
         door = d.doors[0]
-        size = door.size_text(brief=True).replace(" x ", " × ")
+        size = door.size_text(brief=True, times="×")
         return f"{scan_label}: CLOSED DOOR (plane {door.plane_id}, {size})"
     return f"{scan_label}: no closed door"
 

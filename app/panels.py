@@ -327,7 +327,7 @@ def headline_markdown(result: PipelineResult | None, scan_label: str, run_note: 
     text = f"### Verdict: {verdict_word(result)}\n\n**{scan_label}**"
     if result.decision.doors:
         d = result.decision.doors[0]
-        text += f" · plane {d.plane_id}: {d.size_text(brief=True).replace(' x ', ' × ')}"
+        text += f" · plane {d.plane_id}: {d.size_text(brief=True, times='×')}"
     if run_note:
         text += f"\n\n<small>{run_note}</small>"
     return text
@@ -351,7 +351,7 @@ def verdict_markdown(result: PipelineResult, max_tables: int = MAX_CANDIDATE_TAB
         status = "passes every rule" if c.is_door else f"fails rule {_first_fail(c)}"
         lines += [
             f"**Plane {c.plane_id}** ({role}, {status}): "
-            + c.size_text(brief=not c.is_door).replace(" x ", " × "),
+            + c.size_text(brief=not c.is_door, times="×"),
             "",
         ]
         lines += [rule_table(c), ""]
@@ -375,12 +375,16 @@ def timings_markdown(result: PipelineResult) -> str:
             continue
         note = "computed" if stage in result.recomputed else "cached"
         rows.append(f"| {stage} | {ms:.1f} | {note} |")
-    recomputed_ms = sum(result.timings_ms.get(s, 0.0) for s in result.recomputed)
     rows.append(
         f"| **total** | **{result.timings_ms.get('total', 0.0):.1f}** | "
-        f"this run {recomputed_ms:.1f} |"
+        f"this run {recomputed_ms(result):.1f} |"
     )
     return "\n".join(rows)
+
+
+def recomputed_ms(result: PipelineResult) -> float:
+    """Wall time (ms) of the stages this run computed, the cached ones left out."""
+    return sum(result.timings_ms.get(s, 0.0) for s in result.recomputed)
 
 
 def _vec(v: Any, nd: int = 3) -> str:
@@ -422,7 +426,7 @@ def plane_details_markdown(result: PipelineResult, plane_id: int) -> str:
         verdict = "passes every rule" if cand.is_door else f"fails rule {_first_fail(cand)}"
         lines += [
             f"Door candidate: {verdict}; "
-            f"walls: {walls or 'none'}; size {cand.size_text().replace(' x ', ' × ')}",
+            f"walls: {walls or 'none'}; size {cand.size_text(times='×')}",
             "",
             rule_table(cand, detail=True),
         ]

@@ -702,9 +702,9 @@ class DebuggerApp:
             self.verdict_md.content = verdict
             self.timings_md.content = timings
             self.scan_md.content = scan_info
-            ran = sum(result.timings_ms.get(stage, 0.0) for stage in result.recomputed)
             self.status.content = (
-                f"✓ ready · this run {ran:.0f} ms ({', '.join(result.recomputed)})"
+                f"✓ ready · this run {panels.recomputed_ms(result):.0f} ms "
+                f"({', '.join(result.recomputed)})"
                 if result.recomputed
                 else "✓ ready · nothing to recompute"
             )

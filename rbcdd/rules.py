@@ -135,18 +135,18 @@ class Candidate:
     def first_failure(self) -> Check | None:
         return next((c for c in self.checks if not c.passed), None)
 
-    def size_text(self, brief: bool = False) -> str:
+    def size_text(self, brief: bool = False, times: str = "x") -> str:
         """``0.92 m x 2.00 m``; a size whose edge was clipped is the nominal one brought into
         the interval of sizes consistent with what was seen, and says so:
         ``0.90 m x 2.00 m (estimated: width in 0.86-1.22 m, height 1.56 m or more)``, or
-        ``brief``, ``0.90 m x 2.00 m (estimated)``."""
+        ``brief``, ``0.90 m x 2.00 m (estimated)``. ``times`` is the sign between the two."""
         est = []
         for name, (lo, hi) in (("width", self.width_interval), ("height", self.height_interval)):
             if not math.isfinite(hi):
                 est.append(f"{name} {lo:.2f} m or more")
             elif hi - lo > 0.005:
                 est.append(f"{name} in {lo:.2f}-{hi:.2f} m")
-        text = f"{self.width_m:.2f} m x {self.height_m:.2f} m"
+        text = f"{self.width_m:.2f} m {times} {self.height_m:.2f} m"
         if not est:
             return text
         return f"{text} (estimated)" if brief else f"{text} (estimated: {', '.join(est)})"

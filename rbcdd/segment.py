@@ -48,7 +48,7 @@ _MAD_TO_SIGMA = 1.4826  # a normal distribution's standard deviation per MAD
 _MEDIAN_SAMPLES = 2000
 _MAX_SPLIT_DEPTH = 3  # a region is parted at most this many times over (up to 8 layers)
 _NORMAL_REFITS = 2  # least-squares refits of a region's dominant layer
-_REFIT_COS = math.cos(math.radians(20.0))  # a dominant layer lies this near the median normal
+_LAYER_COS = math.cos(math.radians(20.0))  # a dominant layer lies this near the median normal
 _LAYER_HYPOTHESES = 32  # planes through three points tried for a region's dominant layer
 _LAYER_SAMPLES = 500  # points each of them is scored on
 _REEXAMINE_POINTS = 5000  # a part this large is examined for layers again in any case
@@ -487,30 +487,26 @@ def _two_layers(
     n_r = np.median(block_nrm[mask][:: max(1, len(inside) // _MEDIAN_SAMPLES)], axis=0)
     n_r /= max(float(np.linalg.norm(n_r)), 1e-12)
     centred = inside - inside.mean(axis=0)
-    m = mask.astype(np.float64)
-    den = np.maximum(ndimage.uniform_filter(m, size=5, mode="constant"), 1e-9)
-    vals = _smoothed_offsets(centred @ n_r, mask, m, den)
+    den = np.maximum(ndimage.uniform_filter(mask.astype(np.float64), size=5, mode="constant"), 1e-9)
+    smooth = _smoothed_offsets(centred @ n_r, mask, den)
     if params.robust_layers:
-        denoised = centred + (vals - centred @ n_r)[:, None] * n_r
+        denoised = centred + (smooth[mask] - centred @ n_r)[:, None] * n_r
         n_d = _dominant_normal(denoised, n_r, 0.5 * params.layer_gap_m)
         if n_d is not None:
-            vals = _smoothed_offsets(centred @ n_d, mask, m, den)
-    t = _parts(vals, params)
+            smooth = _smoothed_offsets(centred @ n_d, mask, den)
+    t = _parts(smooth[mask], params)
     if t is None:
         return None
-    smooth = np.zeros(mask.shape)
-    smooth[mask] = vals
     return (mask & (smooth <= t), mask & (smooth > t)), smooth
 
 
-def _smoothed_offsets(
-    off: np.ndarray, mask: np.ndarray, m: np.ndarray, den: np.ndarray
-) -> np.ndarray:
+def _smoothed_offsets(off: np.ndarray, mask: np.ndarray, den: np.ndarray) -> np.ndarray:
     """The offsets ``off`` of a region's points (M,) averaged over 5 x 5 windows of its grid
-    ``mask`` (``m`` as floats, ``den`` the windows' point counts): a step stays, noise goes."""
+    ``mask`` (``den`` the windows' point counts), as a grid, 0 off the region: a step stays,
+    noise goes."""
     grid = np.zeros(mask.shape)
     grid[mask] = off
-    return (ndimage.uniform_filter(grid * m, size=5, mode="constant") / den)[mask]
+    return np.where(mask, ndimage.uniform_filter(grid, size=5, mode="constant") / den, 0.0)
 
 
 def _dominant_normal(pts: np.ndarray, guess: np.ndarray, band: float) -> np.ndarray | None:
@@ -529,7 +525,7 @@ def _dominant_normal(pts: np.ndarray, guess: np.ndarray, band: float) -> np.ndar
     ok = norms > 1e-12
     normals = normals[ok] / norms[ok, None]
     normals *= np.sign(normals @ guess)[:, None]
-    keep = normals @ guess > _REFIT_COS
+    keep = normals @ guess > _LAYER_COS
     if not keep.any():
         return None
     normals, origins = normals[keep], pts[tri[ok][keep, 0]]
