@@ -24,6 +24,8 @@ from typing import Any
 import numpy as np
 
 from rbcdd.errors import ScanError
+from rbcdd.organize import MIN_POINTS as MIN_GRID_POINTS
+from rbcdd.organize import organize as to_grid
 
 SCAN_SUFFIXES = (".pcd", ".ply", ".xyz", ".npz")
 """File endings :func:`load_scan` reads."""
@@ -522,9 +524,19 @@ def validate_points(xyz: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
     bad = np.isinf(pts).any(axis=-1)
     if bad.any():
         notes.append(f"{int(bad.sum())} points with infinite coordinates set to no-return")
+    # (0, 0, 0) is where drivers that write no NaN put a pixel without a return (the Azure
+    # Kinect SDK, many depth-image converters); no sensor returns its own centre
+    origin = finite & (pts == 0.0).all(axis=-1)
+    if origin.any():
+        notes.append(
+            f"{int(origin.sum())} points at the sensor's origin (0, 0, 0) taken as no return"
+        )
+        finite &= ~origin
     pts[~finite] = np.nan
     n_valid = int(finite.sum())
     if n_valid == 0:
+        if origin.any():
+            raise ScanError("scan has no valid points (every point is (0, 0, 0), no return)")
         raise ScanError("scan has no valid points (all NaN or empty)")
     if n_valid < MIN_VALID_POINTS:
         raise ScanError(
@@ -632,6 +644,21 @@ def _looks_optical(pts: np.ndarray) -> bool:
     return ahead < _OPTICAL_AHEAD and above > _OPTICAL_ABOVE
 
 
+def _organized(
+    pts: np.ndarray, rgb: np.ndarray | None, notes: tuple[str, ...]
+) -> tuple[np.ndarray, np.ndarray | None, tuple[str, ...]]:
+    """``pts`` (N, 3) on their camera's grid when :func:`rbcdd.organize.organize` finds it."""
+    found = to_grid(pts, rgb)
+    if isinstance(found, str):
+        return pts, rgb, (*notes, f"kept unorganized (slower, less accurate): {found}")
+    lat = found.lattice
+    note = (
+        f"unorganized cloud of {len(pts)} points put back on its camera's {lat.width}x"
+        f"{lat.height} grid (fx {lat.fx:.1f}, fy {lat.fy:.1f} px)"
+    )
+    return found.points, found.rgb, (*notes, note)
+
+
 def make_scan(
     xyz: np.ndarray,
     *,
@@ -641,8 +668,13 @@ def make_scan(
     heading_source: str | None = None,
     sidecar: dict[str, Any] | None = None,
     path: str | None = None,
+    organize: bool = True,
 ) -> Scan:
-    """Validate an array in ``frame`` and wrap it as a body-frame :class:`Scan`."""
+    """Validate an array in ``frame`` and wrap it as a body-frame :class:`Scan`.
+
+    With ``organize`` an unorganized (N, 3) cloud that one depth camera took is put back on its
+    image grid (:mod:`rbcdd.organize`); a note says so, or why it stays unorganized.
+    """
     arr = np.asarray(xyz)
     if arr.dtype.kind not in "fiu":
         raise ScanError(f"points have dtype {arr.dtype}; expected numbers")
@@ -660,6 +692,9 @@ def make_scan(
         if not keep.all():
             pts = pts[keep]
             rgb = rgb[keep] if rgb is not None else None
+        if organize and len(pts) >= MIN_GRID_POINTS:
+            pts, rgb, notes = _organized(pts, rgb, notes)
+    if pts.ndim == 2:
         if len(pts) > MAX_WORKING_POINTS:
             idx = np.sort(
                 np.random.default_rng(0).choice(len(pts), MAX_WORKING_POINTS, replace=False)

@@ -114,12 +114,14 @@ def test_point_order_does_not_matter(seed: int) -> None:
     ).reshape(-1, 3)
     pts = pts[np.isfinite(pts).all(axis=1)]
     psi = heading_towards(robot_at(2.5, 80.0))
-    base = detect(make_scan(pts, heading_deg=psi, heading_source="cli"))
+    # kept unorganized (the kNN path), which a camera's cloud is not by default
+    base = detect(make_scan(pts, heading_deg=psi, heading_source="cli", organize=False))
     shuffled = detect(
         make_scan(
             pts[np.random.default_rng(seed).permutation(len(pts))],
             heading_deg=psi,
             heading_source="cli",
+            organize=False,
         )
     )
     assert base.decision.closed_door and shuffled.decision.closed_door

@@ -622,6 +622,11 @@ def test_pcd_error_paths(tmp_path: Path, data: bytes, message: str) -> None:
 CONTENT_ERRORS: list[tuple[str, np.ndarray, str]] = [
     ("all NaN", np.full((300, 3), np.nan), "scan has no valid points (all NaN or empty)"),
     (
+        "all zeros",
+        np.zeros((30, 40, 3)),
+        "scan has no valid points (every point is (0, 0, 0), no return)",
+    ),
+    (
         "fewer than 100 valid",
         np.vstack([cloud(MIN_VALID_POINTS - 1), np.full((200, 3), np.nan)]),
         f"scan has only {MIN_VALID_POINTS - 1} valid points; "
@@ -761,7 +766,9 @@ def test_large_unorganized_cloud_is_subsampled_deterministically(
     rgb = np.stack([index % 256, index // 256, np.zeros(5000)], axis=1).astype(np.uint8)
     a, b = make_scan(pts, rgb=rgb), make_scan(pts, rgb=rgb)
     assert a.points.shape == (1000, 3)
-    assert a.notes == ("subsampled 5000 points to 1000 (the working limit)",)
+    # scattered points are no camera's: they stay unorganized, and are subsampled
+    assert a.notes[0].startswith("kept unorganized (slower, less accurate): only ")
+    assert a.notes[1:] == ("subsampled 5000 points to 1000 (the working limit)",)
     np.testing.assert_array_equal(a.points, b.points)  # the same subset every time
     assert a.rgb is not None
     kept = a.rgb[:, 0].astype(int) + 256 * a.rgb[:, 1].astype(int)
@@ -883,3 +890,18 @@ def test_a_heading_past_a_turn_is_brought_into_range(given: float, wrapped: floa
     pts = np.random.default_rng(0).uniform([1.0, -1.0, -1.0], [3.0, 1.0, 1.0], (2000, 3))
     s = make_scan(pts, heading_deg=given, heading_source="cli")
     assert s.heading_deg == pytest.approx(wrapped)
+
+
+def test_points_at_the_origin_are_no_returns() -> None:
+    # drivers that write no NaN put (0, 0, 0) where a pixel got no return
+    pts, mask = organized(12, 16)
+    zeros = np.nan_to_num(pts, nan=0.0)
+    s = make_scan(zeros)
+    np.testing.assert_array_equal(~np.isfinite(s.points).all(axis=2), mask)
+    assert s.notes == (
+        f"{int(mask.sum())} points at the sensor's origin (0, 0, 0) taken as no return",
+    )
+    # a point with one coordinate 0 is a return like any other
+    one = cloud()
+    one[:5, 1:] = 0.0
+    assert make_scan(one).points.shape == (300, 3) and make_scan(one).notes == ()
