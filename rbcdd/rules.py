@@ -51,6 +51,9 @@ _MAX_WALL_SAMPLES = 4000
 _JAMB_COS = math.cos(math.radians(30.0))
 _RECESS_COS = math.cos(math.radians(45.0))  # walls this near parallel to a plane bound its depth
 _FLOOR_BELOW_M = 0.3  # a horizontal plane this far below the sensor is floor, not a table top
+_SCREENED_SHARE = 0.9  # of a door edge's length occluded by what screens that side
+_BELOW_FLOOR_M = 0.1  # returns this far below a horizontal plane are under it
+_BELOW_FLOOR_SHARE = 0.02  # a floor has fewer of the returns than this under it
 _FLOOR_ROLE_TOL_M = 0.1  # pieces of floor within this of the floor's height share its role
 # returns in no plane that extend a wall's plane: within max(factor x its inlier distance, min)
 _EXTENSION_TOL_FACTOR = 2.5
@@ -223,6 +226,19 @@ def _interval_check(
     )
 
 
+def _much_below(p: Plane, seen: np.ndarray) -> bool:
+    """Whether more than ``_BELOW_FLOOR_SHARE`` of the returns ``seen`` (N, 3) lie over
+    ``_BELOW_FLOOR_M`` below the horizontal plane ``p``: no floor has that much under it (a
+    glossy floor's stray reflections are far fewer)."""
+    if len(seen) == 0:
+        return False
+    up = p.normal if p.normal[2] > 0 else -p.normal
+    off = p.offset if p.normal[2] > 0 else -p.offset
+    sample = seen[:: max(1, len(seen) // 20000)]
+    below = (sample @ up + off) < -_BELOW_FLOOR_M
+    return float(below.mean()) > _BELOW_FLOOR_SHARE
+
+
 def _floor_under(floor: Plane | None, e: Extent) -> float | None:
     """Height (m) of the floor plane under the centre of box ``e``: a floor fitted a few
     degrees off level (a tilt the levelling missed) is not at one height everywhere."""
@@ -286,8 +302,11 @@ def decide(
     # the floor is the lowest of them: a table or a cabinet top below the sensor can hold more
     # points than the floor beyond it
     floors = [p for p in floors if p.n_points >= params.min_door_points] or floors
-    floor = min(floors, key=lambda p: p.centroid[2]) if floors else None
     seen = pts[normals.valid.ravel()]
+    # nor is it the floor when the sensor sees much below it: with the floor out of view (a
+    # narrow field, a sensor looking up), a table top would be taken for it
+    floors = [p for p in floors if not _much_below(p, seen)]
+    floor = min(floors, key=lambda p: p.centroid[2]) if floors else None
     results = [
         _evaluate(
             p,
@@ -457,6 +476,32 @@ def _hidden_by_furniture(
         and abs(depth - recess) <= _face_tol(recess)
     ):
         return name
+    return None
+
+
+def _screened_side(
+    e: Extent, sup_l: float, sup_r: float, params: RuleParams
+) -> tuple[str, float] | None:
+    """The side ("left" or "right") and the depth in front of the plane of something that
+    screens that side's frame from view, when the other side is supported; else None.
+
+    A cabinet or a bookcase beside a door, seen from across it, hides the wall and the jamb on
+    its side along the whole edge: the leaf's edge there is occluded over its height by
+    something further in front than any frame is deep (``recess_max_m``). That side can show
+    no support, and shows no absence of it either (as rule 3 takes it, see
+    :func:`_hidden_by_furniture`); the other side must bear ``min_support_m``.
+    """
+    for name, own, other in (("left", sup_l, sup_r), ("right", sup_r, sup_l)):
+        depth = e.occluder_depth.get(name, math.nan)
+        if (
+            own < params.min_support_m
+            and other >= params.min_support_m
+            and e.clip_reason.get(name) == "occluded"
+            and math.isfinite(depth)
+            and depth > params.recess_max_m
+            and e.occluded_length.get(name, 0.0) >= _SCREENED_SHARE * e.size[1]
+        ):
+            return name, depth
     return None
 
 
@@ -757,29 +802,51 @@ def _evaluate(
     # rule 2
     sup_l = left[2] if left else 0.0
     sup_r = right[2] if right else 0.0
-    support = min(sup_l, sup_r)
+    screened = _screened_side(e, sup_l, sup_r, params)
     missing = [name for name, s in (("left", left), ("right", right)) if s is None]
-    detail2 = (
-        f"no wall or jamb within {params.max_gap_m} m on the {' and '.join(missing)}"
-        if missing
-        else f"support {sup_l:.2f} m left ({_support_name(left)}), "
-        f"{sup_r:.2f} m right ({_support_name(right)})"
-    )
-    checks.append(
-        Check(
-            2,
-            "between_walls",
-            support,
-            params.min_support_m,
-            support >= params.min_support_m and not missing,
-            support - params.min_support_m,
-            "m",
-            detail2,
+    if screened is not None:
+        # that side says nothing either way: the other side's support alone is measured
+        name, depth = screened
+        missing = [m for m in missing if m != name]  # nor is its depth asked for (rule 3)
+        sup, found = (sup_r, right) if name == "left" else (sup_l, left)
+        checks.append(
+            Check(
+                2,
+                "between_walls",
+                sup,
+                params.min_support_m,
+                True,
+                sup - params.min_support_m,
+                "m",
+                f"support {sup:.2f} m {'right' if name == 'left' else 'left'} "
+                f"({_support_name(found)}); the {name} side hidden by something "
+                f"{depth:.2f} m in front",
+            )
         )
-    )
+    else:
+        support = min(sup_l, sup_r)
+        detail2 = (
+            f"no wall or jamb within {params.max_gap_m} m on the {' and '.join(missing)}"
+            if missing
+            else f"support {sup_l:.2f} m left ({_support_name(left)}), "
+            f"{sup_r:.2f} m right ({_support_name(right)})"
+        )
+        checks.append(
+            Check(
+                2,
+                "between_walls",
+                support,
+                params.min_support_m,
+                support >= params.min_support_m and not missing,
+                support - params.min_support_m,
+                "m",
+                detail2,
+            )
+        )
     # rule 3
     sides = [(name, s) for name, s in (("left", left), ("right", right)) if s is not None]
-    hidden_by = _hidden_by_furniture(e, sides, params)
+    # a side screened from view (rule 2) says nothing of the frame's depth either
+    hidden_by = screened[0] if screened is not None else _hidden_by_furniture(e, sides, params)
     recesses = [s[0] for name, s in sides if name != hidden_by]
     if recesses:
         r_lo, r_hi = min(recesses), max(recesses)

@@ -546,3 +546,50 @@ def test_a_size_says_when_it_is_estimated_and_within_what() -> None:
     assert clipped.size_text().endswith("(estimated: width in 0.86-1.22 m, height 1.56 m or more)")
     assert clipped.size_text(brief=True).endswith(" m (estimated)")
     assert measured.size_text(brief=True) == measured.size_text()
+
+
+def test_a_table_top_is_not_the_floor_when_the_floor_is_out_of_view() -> None:
+    # the floor all but out of view (a narrow field, a sensor looking up): a strip 3 cm deep
+    # at the wall's foot, too little for a plane, so the one horizontal plane below the sensor
+    # is a table top 0.6 m high beside the door, with the wall and the leaf seen below it
+    rects = [
+        *wall_with_door()[1:],
+        Rect(2, 0.0, (-0.03, -3.0), (0.3, 3.0)),
+        Rect(2, 0.6, (-1.6, 0.6), (-0.9, 1.6)),
+    ]
+    xy = robot_at(2.5, 90.0)
+    psi = heading_towards(xy)
+    pts = render(rects, xy, psi, noise_m=0.004)
+    res = detect(make_scan(pts, heading_deg=psi, heading_source="cli"))
+    tops = [p for p in res.planes.planes if abs(p.normal[2]) > 0.99]
+    assert len(tops) == 1 and tops[0].centroid[2] == pytest.approx(-0.4, abs=0.02)
+    d = res.decision
+    assert d.closed_door, d.reason  # the leaf's foot was measured 0.6 m below the table
+    on_floor = next(k for k in d.doors[0].checks if k.name == "on_floor")
+    assert on_floor.value is None and on_floor.detail == "no floor in view"
+    assert d.roles[tops[0].id] == "rejected"
+
+
+def test_a_side_a_cabinet_screens_along_the_whole_edge_asks_no_support_of_it() -> None:
+    # a cabinet 0.45 m deep, 5 cm beyond the door's left edge, seen from its side: it hides
+    # the wall and the jamb on the left along the leaf's whole height, so only a sliver of
+    # wall shows there; the right side bears the door
+    xy = robot_at(3.0, 55.0)
+    psi = heading_towards(xy)
+    rects = wall_with_door(recess=0.08) + _cabinet(0.5, 1.3, 0.45, 2.0)
+    pts = render(rects, xy, psi, noise_m=0.004)
+    d = detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision
+    assert d.closed_door, d.reason
+    support, recess = d.doors[0].checks[1], d.doors[0].checks[2]
+    assert support.passed and support.value is not None and support.value > 1.0
+    assert "the left side hidden by something 0.5" in support.detail
+    assert recess.passed and recess.value == pytest.approx(0.08, abs=0.02)
+    # the right side must still be a door's: through an open door it is not
+    rects = wall_with_door(recess=0.08, door="open") + _cabinet(0.5, 1.3, 0.45, 2.0)
+    pts = render(rects, xy, psi, noise_m=0.004)
+    assert not detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision.closed_door
+    # a cabinet less deep than a frame can be is a frame's own edge, and screens nothing
+    rects = wall_with_door(recess=0.08) + _cabinet(0.5, 1.3, 0.2, 2.0)
+    pts = render(rects, xy, psi, noise_m=0.004)
+    d = detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision
+    assert all("hidden by something" not in c.checks[1].detail for c in d.candidates)
