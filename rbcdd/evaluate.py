@@ -1515,9 +1515,11 @@ def describe_source(source: Mapping[str, Any]) -> str:
     limit = f", limit {source['limit']}" if source.get("limit") else ""
     if kind == "protocol":
         err = source.get("heading_error_deg") or 0
+        per = source.get("per_negative")
+        each = f", {per} per negative state" if per else ""
         return (
-            f"protocol seed {source.get('seed')}, {','.join(source.get('states') or [])}, "
-            f"{source.get('noise')} noise, heading error ±{err:g}°{limit}"
+            f"protocol seed {source.get('seed')}, {','.join(source.get('states') or [])}"
+            f"{each}, {source.get('noise')} noise, heading error ±{err:g}°{limit}"
         )
     if kind == "files":
         return f"files in {', '.join(map(str, source.get('paths') or []))}{limit}"

@@ -480,22 +480,31 @@ def _hidden_by_furniture(
 
 
 def _screened_side(
-    e: Extent, sup_l: float, sup_r: float, params: RuleParams
+    e: Extent,
+    left: tuple[float, float, float, int] | None,
+    right: tuple[float, float, float, int] | None,
+    walls: list[Plane],
+    params: RuleParams,
 ) -> tuple[str, float] | None:
     """The side ("left" or "right") and the depth in front of the plane of something that
-    screens that side's frame from view, when the other side is supported; else None.
+    screens that side's frame from view, when a wall bears the other side; else None.
 
     A cabinet or a bookcase beside a door, seen from across it, hides the wall and the jamb on
     its side along the whole edge: the leaf's edge there is occluded over its height by
     something further in front than any frame is deep (``recess_max_m``). That side can show
     no support, and shows no absence of it either (as rule 3 takes it, see
-    :func:`_hidden_by_furniture`); the other side must bear ``min_support_m``.
+    :func:`_hidden_by_furniture`); the other side must show its edge, seen whole, and a
+    wall's plane (parallel to it, not a jamb's) bearing ``min_support_m`` beside it, not the
+    weaker evidence of a reveal or an occluding edge.
     """
-    for name, own, other in (("left", sup_l, sup_r), ("right", sup_r, sup_l)):
+    for name, own, other in (("left", left, right), ("right", right, left)):
         depth = e.occluder_depth.get(name, math.nan)
         if (
-            own < params.min_support_m
-            and other >= params.min_support_m
+            not e.clipped.get("right" if name == "left" else "left")
+            and (own is None or own[2] < params.min_support_m)
+            and other is not None
+            and any(w.id == other[3] for w in walls)
+            and other[2] >= params.min_support_m
             and e.clip_reason.get(name) == "occluded"
             and math.isfinite(depth)
             and depth > params.recess_max_m
@@ -802,7 +811,7 @@ def _evaluate(
     # rule 2
     sup_l = left[2] if left else 0.0
     sup_r = right[2] if right else 0.0
-    screened = _screened_side(e, sup_l, sup_r, params)
+    screened = _screened_side(e, left, right, walls, params)
     missing = [name for name, s in (("left", left), ("right", right)) if s is None]
     if screened is not None:
         # that side says nothing either way: the other side's support alone is measured

@@ -759,3 +759,24 @@ def test_simulator_failure_is_a_failed_record(monkeypatch: pytest.MonkeyPatch) -
     recs = ev.run_task(EvalTask(4, path="x.pcd"), [Params(), Params()])
     assert [r.error for r in recs] == ["RuntimeError: no such mesh"] * 2
     assert recs[0].task_id == 4 and recs[0].name == "x"
+
+
+def test_the_report_header_says_what_was_evaluated() -> None:
+    source = {
+        "kind": "protocol",
+        "seed": 0,
+        "states": ["closed", "wall"],
+        "heading_error_deg": 3.0,
+        "noise": "kinect",
+        "limit": None,
+        "per_negative": 352,
+    }
+    assert ev.describe_source(source) == (
+        "protocol seed 0, closed,wall, 352 per negative state, kinect noise, heading error ±3°"
+    )
+    assert ev.describe_source({**source, "per_negative": None, "limit": 40}) == (
+        "protocol seed 0, closed,wall, kinect noise, heading error ±3°, limit 40"
+    )
+    assert ev.describe_source({"kind": "files", "paths": ["a", "b"], "limit": None}) == (
+        "files in a, b"
+    )

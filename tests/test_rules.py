@@ -12,7 +12,7 @@ from scenes import Rect, heading_towards, render, robot_at, wall_with_door
 from rbcdd.extents import Extent
 from rbcdd.params import Params
 from rbcdd.pipeline import PipelineResult, detect
-from rbcdd.rules import Candidate
+from rbcdd.rules import Candidate, Decision
 from rbcdd.scan import make_scan
 
 
@@ -416,22 +416,32 @@ def _cabinet(y0: float, y1: float, depth: float, height: float) -> list[Rect]:
     ]
 
 
+def _beside_cabinet(
+    distance: float,
+    angle: float,
+    recess: float,
+    cabinet: tuple[float, float, float, float],
+    door: str = "closed",
+) -> Decision:
+    """The decision on a door (``recess`` deep) with ``_cabinet(*cabinet)`` beside it, seen
+    from ``distance`` and ``angle``."""
+    xy = robot_at(distance, angle)
+    psi = heading_towards(xy)
+    rects = wall_with_door(recess=recess, door=door) + _cabinet(*cabinet)
+    pts = render(rects, xy, psi, noise_m=0.004)
+    return detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision
+
+
 def test_a_cabinet_beside_the_door_hides_that_sides_frame_and_the_other_side_measures_it() -> None:
     # seen from the cabinet's side, its inner face hides the leaf's left edge, the jamb and the
     # wall there: the nearest "wall" on the left is the cabinet's front, 0.6 m in front
-    xy = robot_at(2.1, 55.0)
-    psi = heading_towards(xy)
-    rects = wall_with_door(recess=0.1) + _cabinet(0.6, 1.1, 0.5, 2.3)
-    pts = render(rects, xy, psi, noise_m=0.004)
-    d = detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision
+    d = _beside_cabinet(2.1, 55.0, 0.1, (0.6, 1.1, 0.5, 2.3))
     assert d.closed_door, d.reason
     recess = d.doors[0].checks[2]
     assert recess.value == pytest.approx(0.1, abs=0.02)
     assert "left edge hidden by something" in recess.detail
     # the other side still has to show a frame's depth: through an open door it shows none
-    rects = wall_with_door(recess=0.1, door="open") + _cabinet(0.6, 1.1, 0.5, 2.3)
-    pts = render(rects, xy, psi, noise_m=0.004)
-    assert not detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision.closed_door
+    assert not _beside_cabinet(2.1, 55.0, 0.1, (0.6, 1.1, 0.5, 2.3), door="open").closed_door
 
 
 def test_no_reveal_is_looked_for_beyond_an_edge_the_image_border_cuts(
@@ -574,22 +584,14 @@ def test_a_side_a_cabinet_screens_along_the_whole_edge_asks_no_support_of_it() -
     # a cabinet 0.45 m deep, 5 cm beyond the door's left edge, seen from its side: it hides
     # the wall and the jamb on the left along the leaf's whole height, so only a sliver of
     # wall shows there; the right side bears the door
-    xy = robot_at(3.0, 55.0)
-    psi = heading_towards(xy)
-    rects = wall_with_door(recess=0.08) + _cabinet(0.5, 1.3, 0.45, 2.0)
-    pts = render(rects, xy, psi, noise_m=0.004)
-    d = detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision
+    d = _beside_cabinet(3.0, 55.0, 0.08, (0.5, 1.3, 0.45, 2.0))
     assert d.closed_door, d.reason
     support, recess = d.doors[0].checks[1], d.doors[0].checks[2]
     assert support.passed and support.value is not None and support.value > 1.0
     assert "the left side hidden by something 0.5" in support.detail
     assert recess.passed and recess.value == pytest.approx(0.08, abs=0.02)
     # the right side must still be a door's: through an open door it is not
-    rects = wall_with_door(recess=0.08, door="open") + _cabinet(0.5, 1.3, 0.45, 2.0)
-    pts = render(rects, xy, psi, noise_m=0.004)
-    assert not detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision.closed_door
+    assert not _beside_cabinet(3.0, 55.0, 0.08, (0.5, 1.3, 0.45, 2.0), door="open").closed_door
     # a cabinet less deep than a frame can be is a frame's own edge, and screens nothing
-    rects = wall_with_door(recess=0.08) + _cabinet(0.5, 1.3, 0.2, 2.0)
-    pts = render(rects, xy, psi, noise_m=0.004)
-    d = detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision
+    d = _beside_cabinet(3.0, 55.0, 0.08, (0.5, 1.3, 0.2, 2.0))
     assert all("hidden by something" not in c.checks[1].detail for c in d.candidates)
