@@ -56,6 +56,7 @@ test: install browser-deps lint typecheck
 bench: install browser-deps
 	$(BIN)/python -m benchmarks.run
 	$(BIN)/python -m benchmarks.app_latency
+	$(BIN)/python -m benchmarks.generalize
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rbcdd.organize import organize
 from rbcdd.params import Params
 from rbcdd.pipeline import STAGES, Pipeline
 from rbcdd.scan import Scan, load_scan, make_scan
@@ -95,7 +96,27 @@ def main(argv: list[str] | None = None) -> int:
         + " | ".join(f"{statistics.median(m[s] for _, m in rows):.1f}" for s in STAGES)
         + f" | **{np.median(totals):.1f}** |"
     )
+    grid_ms = [organize_ms(scan, args.repeat) for _, scan in all_scans]
+    print(
+        "putting each scan's points back on its grid from an unorganized copy (loading, "
+        f"rbcdd.organize): median {statistics.median(grid_ms):.1f} ms, "
+        f"at most {max(grid_ms):.1f} ms"
+    )
     return 0
+
+
+def organize_ms(scan: Scan, repeat: int) -> float:
+    """Median milliseconds :func:`rbcdd.organize.organize` takes over the scan's valid points
+    in an unorganized copy (NaNs dropped, as a PLY export has them)."""
+    flat = scan.points.reshape(-1, 3)
+    flat = flat[np.isfinite(flat).all(axis=1)]
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        found = organize(flat)
+        times.append((time.perf_counter() - t0) * 1000.0)
+        assert not isinstance(found, str), found
+    return statistics.median(times)
 
 
 if __name__ == "__main__":
