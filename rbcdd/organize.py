@@ -101,14 +101,16 @@ def _spacings(s: np.ndarray, t: np.ndarray) -> tuple[float, float] | None:
     ws, wt = s[win], t[win]
     if len(ws) < 2 * _MIN_PAIRS:
         ws, wt = s[:: max(1, len(s) // _SAMPLE)], t[:: max(1, len(t) // _SAMPLE)]
-    _, idx = cKDTree(np.column_stack([ws, wt])).query(np.column_stack([ws, wt]), k=2)
-    ds = np.abs(ws[idx[:, 1]] - ws)
-    dt = np.abs(wt[idx[:, 1]] - wt)
-    row = (ds > 0) & (dt <= _AXIS_RATIO * ds)
-    col = (dt > 0) & (ds <= _AXIS_RATIO * dt)
-    if row.sum() < _MIN_PAIRS or col.sum() < _MIN_PAIRS:
+    # four neighbours each: with unequal focal lengths the nearest is always along one axis
+    _, idx = cKDTree(np.column_stack([ws, wt])).query(np.column_stack([ws, wt]), k=5)
+    ds = np.abs(ws[idx[:, 1:]] - ws[:, None])
+    dt = np.abs(wt[idx[:, 1:]] - wt[:, None])
+    row = np.where((ds > 0) & (dt <= _AXIS_RATIO * ds), ds, np.inf).min(axis=1)
+    col = np.where((dt > 0) & (ds <= _AXIS_RATIO * dt), dt, np.inf).min(axis=1)
+    row, col = row[np.isfinite(row)], col[np.isfinite(col)]
+    if len(row) < _MIN_PAIRS or len(col) < _MIN_PAIRS:
         return None
-    return float(np.median(ds[row])), float(np.median(dt[col]))
+    return float(np.median(row)), float(np.median(col))
 
 
 def _line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:

@@ -8,6 +8,11 @@ converted back for every coordinate reported in the input's own frame.
 The PCD reader is our own (ascii, binary, binary_compressed) so that an organized scan keeps
 its width x height and its NaNs, and so that every malformed file ends in one
 :class:`~rbcdd.errors.ScanError` that says what is wrong. Files are written with pypcd4.
+
+Points at exactly (0, 0, 0) are no returns (drivers that write no NaN put them there). An
+unorganized cloud that one depth camera took is put back on its image grid
+(:mod:`rbcdd.organize`); one that no single camera took stays unorganized, subsampled beyond
+:data:`MAX_WORKING_POINTS`.
 """
 
 from __future__ import annotations
@@ -67,7 +72,8 @@ class Scan:
     sidecar : the sidecar JSON, as read (ground truth keys for datasets).
     rgb : (H, W, 3) or (N, 3) uint8 colours, or None.
     path : where it was read from, if anywhere.
-    notes : what the loader did to the data (subsampling, invalid values set to NaN).
+    notes : what the loader did to the data (a grid recovered, subsampling, invalid values
+        set to NaN).
     """
 
     points: np.ndarray

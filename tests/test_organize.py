@@ -45,6 +45,7 @@ def found(result: Organized | str) -> Organized:
         (240, 320, 262.5, 262.5, 159.5, 119.5),  # its QVGA mode
         (480, 640, 570.3, 570.3, 314.5, 235.5),  # a Kinect's own calibration, off centre
         (360, 480, 600.0, 580.0, 250.0, 170.0),  # unequal focal lengths
+        (240, 640, 525.0, 262.5, 319.5, 119.5),  # rows twice as far apart as columns
     ],
 )
 def test_a_camera_cloud_gets_its_pixels_back(
