@@ -40,10 +40,10 @@ MAX_SHARED = 0.002
 """Share of the points that may share a pixel with a nearer one (float rounding at the rim)."""
 
 MAX_PIXELS = 4 * 640 * 480
-"""Largest grid built (a 1280 x 960 camera)."""
+"""Largest grid built (a 1280 x 960 camera's)."""
 
 _SAMPLE = 20000  # points the lattice is estimated from
-_EPS_PX = 1e-3  # rounding slack of the grid's extent
+_WINDOWS = 8  # windows the lattice's spacing is measured in
 _AXIS_RATIO = 0.3  # a neighbour is a row (column) neighbour when its other offset is this small
 _MIN_PAIRS = 200  # row and column neighbour pairs needed for the spacings
 _REACHES = (40.0, 160.0, math.inf, math.inf)  # spacings from the centre fitted, pass by pass
@@ -56,8 +56,8 @@ class Lattice:
     Attributes
     ----------
     fx, fy : focal lengths (px).
-    cx, cy : principal point (px) in the grid built.
-    width, height : grid size (px), centred on the principal point.
+    cx, cy : principal point (px) in the grid built (where the slopes are 0).
+    width, height : grid size (px): the extent of the points on the lattice.
     on_node : share of the points on a node.
     """
 
@@ -73,13 +73,16 @@ class Lattice:
 @dataclass(frozen=True)
 class Organized:
     """:func:`organize`'s result: ``points`` (H, W, 3) with NaN where no point fell, ``rgb``
-    arranged alike (or None), the lattice, and the pixel of each input point (rows, cols)."""
+    arranged alike (or None), the lattice, the pixel of each input point (rows, cols; -1 for
+    a point dropped: beside or behind the sensor, or off the lattice outside the grid) and
+    ``dropped``, how many were."""
 
     points: np.ndarray
     rgb: np.ndarray | None
     lattice: Lattice
     rows: np.ndarray
     cols: np.ndarray
+    dropped: int = 0
 
 
 def _slopes(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -89,24 +92,27 @@ def _slopes(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _spacings(s: np.ndarray, t: np.ndarray) -> tuple[float, float] | None:
     """Row and column spacing of the slopes' lattice: the median offset to the nearest
-    neighbour among pairs that lie along a row (column), over a window of some ``_SAMPLE``
-    points round the median direction (where the density is the cloud's own)."""
-    ms, mt = (
-        float(np.median(s[:: max(1, len(s) // _SAMPLE)])),
-        float(np.median(t[:: max(1, len(t) // _SAMPLE)])),
-    )
+    neighbour along a row (a column), over windows of some ``_SAMPLE / _WINDOWS`` points each
+    round points of the cloud (where the density is the cloud's own, wherever its holes are)."""
     area = max(float(np.ptp(s) * np.ptp(t)), 1e-12)
-    half = 0.5 * math.sqrt(area * min(1.0, _SAMPLE / len(s)))
-    win = (np.abs(s - ms) <= half) & (np.abs(t - mt) <= half)
-    ws, wt = s[win], t[win]
-    if len(ws) < 2 * _MIN_PAIRS:
-        ws, wt = s[:: max(1, len(s) // _SAMPLE)], t[:: max(1, len(t) // _SAMPLE)]
-    # four neighbours each: with unequal focal lengths the nearest is always along one axis
-    _, idx = cKDTree(np.column_stack([ws, wt])).query(np.column_stack([ws, wt]), k=5)
-    ds = np.abs(ws[idx[:, 1:]] - ws[:, None])
-    dt = np.abs(wt[idx[:, 1:]] - wt[:, None])
-    row = np.where((ds > 0) & (dt <= _AXIS_RATIO * ds), ds, np.inf).min(axis=1)
-    col = np.where((dt > 0) & (ds <= _AXIS_RATIO * dt), dt, np.inf).min(axis=1)
+    half = 0.5 * math.sqrt(area * min(1.0, _SAMPLE / _WINDOWS / len(s)))
+    seeds = np.random.default_rng(0).choice(len(s), min(_WINDOWS, len(s)), replace=False)
+    rows: list[np.ndarray] = []
+    cols: list[np.ndarray] = []
+    for k in seeds:
+        win = (np.abs(s - s[k]) <= half) & (np.abs(t - t[k]) <= half)
+        ws, wt = s[win], t[win]
+        if len(ws) < 5:
+            continue
+        # four neighbours each: with unequal focal lengths the nearest is always along one axis
+        _, idx = cKDTree(np.column_stack([ws, wt])).query(np.column_stack([ws, wt]), k=5)
+        ds = np.abs(ws[idx[:, 1:]] - ws[:, None])
+        dt = np.abs(wt[idx[:, 1:]] - wt[:, None])
+        rows.append(np.where((ds > 0) & (dt <= _AXIS_RATIO * ds), ds, np.inf).min(axis=1))
+        cols.append(np.where((dt > 0) & (ds <= _AXIS_RATIO * dt), dt, np.inf).min(axis=1))
+    if not rows:
+        return None
+    row, col = np.concatenate(rows), np.concatenate(cols)
     row, col = row[np.isfinite(row)], col[np.isfinite(col)]
     if len(row) < _MIN_PAIRS or len(col) < _MIN_PAIRS:
         return None
@@ -156,7 +162,8 @@ def find_lattice(points: np.ndarray) -> tuple[Lattice, np.ndarray, np.ndarray] |
     ahead = points[:, 0] > MIN_AHEAD_X_M
     if ahead.mean() < 1.0 - MAX_SHARED:
         return (
-            f"{int((~ahead).sum())} points lie beside or behind the sensor (not one camera's view)"
+            f"{int((~ahead).sum())} points lie beside or behind the sensor (not one camera's "
+            "view, or one read in the wrong frame)"
         )
     s, t = _slopes(points[ahead])
     sp = _spacings(s, t)
@@ -174,20 +181,20 @@ def find_lattice(points: np.ndarray) -> tuple[Lattice, np.ndarray, np.ndarray] |
             f"only {100 * share:.0f}% of its points' directions fall on a pinhole camera's grid "
             f"({100 * MIN_ON_NODE:.0f}% needed)"
         )
-    # centre the grid on the principal point (slope 0), as a camera's image is
-    pu, pv = cu, cv
-    half_w = max(pu - u.min(), u.max() - pu)
-    half_h = max(pv - v.min(), v.max() - pv)
-    u0, v0 = math.floor(pu - half_w + _EPS_PX), math.floor(pv - half_h + _EPS_PX)
-    width = math.ceil(pu + half_w - _EPS_PX) - u0 + 1
-    height = math.ceil(pv + half_h - _EPS_PX) - v0 + 1
+    # the grid spans the pixels of the points on nodes (a stray point off the lattice does
+    # not stretch it; such points outside it are dropped); the camera's own border is where
+    # its returns end, as far as can be told (no-return margins of the image are lost)
+    u_lo, u_hi = int(u[on].min()), int(u[on].max())
+    v_lo, v_hi = int(v[on].min()), int(v[on].max())
+    width, height = u_hi - u_lo + 1, v_hi - v_lo + 1
     if width * height > MAX_PIXELS:
         return f"its grid would be {width} x {height}, over the {MAX_PIXELS} pixels allowed"
+    inside = (u >= u_lo) & (u <= u_hi) & (v >= v_lo) & (v <= v_hi)
     rows = np.full(n, -1, np.int64)
     cols = np.full(n, -1, np.int64)
-    rows[ahead] = v - v0
-    cols[ahead] = u - u0
-    lattice = Lattice(fx, fy, pu - u0, pv - v0, int(width), int(height), share)
+    rows[np.flatnonzero(ahead)[inside]] = v[inside] - v_lo
+    cols[np.flatnonzero(ahead)[inside]] = u[inside] - u_lo
+    lattice = Lattice(fx, fy, cu - u_lo, cv - v_lo, width, height, share)
     return lattice, rows, cols
 
 
@@ -196,7 +203,8 @@ def organize(points: np.ndarray, rgb: np.ndarray | None = None) -> Organized | s
     nearest point where two share a pixel), or why they cannot be.
 
     Points off the lattice (the few a camera's edge or float rounding moved) keep the pixel
-    nearest their ray; points beside or behind the sensor are dropped.
+    nearest their ray; points beside or behind the sensor, and off-lattice points outside the
+    grid, are dropped (``Organized.dropped``).
     """
     found = find_lattice(points)
     if isinstance(found, str):
@@ -224,4 +232,11 @@ def organize(points: np.ndarray, rgb: np.ndarray | None = None) -> Organized | s
         colours = np.zeros((lattice.height * lattice.width, 3), src.dtype)
         colours[flat[take]] = src[take]
         out_rgb = colours.reshape(lattice.height, lattice.width, 3)
-    return Organized(grid.reshape(lattice.height, lattice.width, 3), out_rgb, lattice, rows, cols)
+    return Organized(
+        grid.reshape(lattice.height, lattice.width, 3),
+        out_rgb,
+        lattice,
+        rows,
+        cols,
+        int((~keep).sum()),
+    )

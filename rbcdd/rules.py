@@ -52,8 +52,6 @@ _JAMB_COS = math.cos(math.radians(30.0))
 _RECESS_COS = math.cos(math.radians(45.0))  # walls this near parallel to a plane bound its depth
 _FLOOR_BELOW_M = 0.3  # a horizontal plane this far below the sensor is floor, not a table top
 _SCREENED_SHARE = 0.9  # of a door edge's length occluded by what screens that side
-_BELOW_FLOOR_M = 0.1  # returns this far below a horizontal plane are under it
-_BELOW_FLOOR_SHARE = 0.02  # a floor has fewer of the returns than this under it
 _FLOOR_ROLE_TOL_M = 0.1  # pieces of floor within this of the floor's height share its role
 # returns in no plane that extend a wall's plane: within max(factor x its inlier distance, min)
 _EXTENSION_TOL_FACTOR = 2.5
@@ -226,19 +224,6 @@ def _interval_check(
     )
 
 
-def _much_below(p: Plane, seen: np.ndarray) -> bool:
-    """Whether more than ``_BELOW_FLOOR_SHARE`` of the returns ``seen`` (N, 3) lie over
-    ``_BELOW_FLOOR_M`` below the horizontal plane ``p``: no floor has that much under it (a
-    glossy floor's stray reflections are far fewer)."""
-    if len(seen) == 0:
-        return False
-    up = p.normal if p.normal[2] > 0 else -p.normal
-    off = p.offset if p.normal[2] > 0 else -p.offset
-    sample = seen[:: max(1, len(seen) // 20000)]
-    below = (sample @ up + off) < -_BELOW_FLOOR_M
-    return float(below.mean()) > _BELOW_FLOOR_SHARE
-
-
 def _floor_under(floor: Plane | None, e: Extent) -> float | None:
     """Height (m) of the floor plane under the centre of box ``e``: a floor fitted a few
     degrees off level (a tilt the levelling missed) is not at one height everywhere."""
@@ -302,11 +287,8 @@ def decide(
     # the floor is the lowest of them: a table or a cabinet top below the sensor can hold more
     # points than the floor beyond it
     floors = [p for p in floors if p.n_points >= params.min_door_points] or floors
-    seen = pts[normals.valid.ravel()]
-    # nor is it the floor when the sensor sees much below it: with the floor out of view (a
-    # narrow field, a sensor looking up), a table top would be taken for it
-    floors = [p for p in floors if not _much_below(p, seen)]
     floor = min(floors, key=lambda p: p.centroid[2]) if floors else None
+    seen = pts[normals.valid.ravel()]
     results = [
         _evaluate(
             p,
@@ -663,6 +645,15 @@ def _evaluate(
     floor_z: float | None,
 ) -> Candidate:
     half = e.size / 2
+    bottom = float((e.center - e.axes[:, 1] * half[1])[2])
+    # a plane that reaches further below "the floor" than a door's foot may stand off it shows
+    # that the horizontal plane is not the floor under it: with the floor out of view (a
+    # narrow field, a sensor looking up) the lowest horizontal plane can be a table top
+    floor_above = (
+        floor_z if floor_z is not None and bottom < floor_z - params.max_floor_gap_m else None
+    )
+    if floor_above is not None:
+        floor_z = None
     # rules 2 and 3 look for walls in front of the door plane, beside its vertical edges; the
     # support on a side is a chain of wall pieces (a casing, then the wall beyond it) that
     # starts at the edge and has no hole wider than max_gap_m
@@ -959,7 +950,6 @@ def _evaluate(
         )
     )
     # a hinged door stands on the floor: a measured bottom edge must be at floor height
-    bottom = float((e.center - e.axes[:, 1] * half[1])[2])
     # a bottom edge hidden by the wall's own face (the occluder stands at the frame depth) is
     # a sill: the wall runs on below the opening, which can then hide only a strip of the
     # frame depth times the tangent of the view angle; a door's foot is not hidden that way
@@ -991,6 +981,11 @@ def _evaluate(
         )
     elif e.clipped.get("bottom") or floor_z is None:
         why = "bottom edge not seen" if e.clipped.get("bottom") else "no floor in view"
+        if floor_above is not None:
+            why += (
+                f" (the lowest horizontal plane, {floor_above - bottom:.2f} m above the "
+                "plane's foot, is not the floor under it)"
+            )
         checks.append(Check(4, "on_floor", None, params.max_floor_gap_m, True, None, "m", why))
     else:
         gap = bottom - floor_z

@@ -542,7 +542,11 @@ def validate_points(xyz: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
     n_valid = int(finite.sum())
     if n_valid == 0:
         if origin.any():
-            raise ScanError("scan has no valid points (every point is (0, 0, 0), no return)")
+            nan = int((~finite).sum()) - int(origin.sum())
+            raise ScanError(
+                f"scan has no valid points ({int(origin.sum())} at (0, 0, 0), no return"
+                + (f"; {nan} NaN)" if nan else ")")
+            )
         raise ScanError("scan has no valid points (all NaN or empty)")
     if n_valid < MIN_VALID_POINTS:
         raise ScanError(
@@ -662,6 +666,8 @@ def _organized(
         f"unorganized cloud of {len(pts)} points put back on its camera's {lat.width}x"
         f"{lat.height} grid (fx {lat.fx:.1f}, fy {lat.fy:.1f} px)"
     )
+    if found.dropped:
+        note += f"; {found.dropped} points off it dropped"
     return found.points, found.rgb, (*notes, note)
 
 

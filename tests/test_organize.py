@@ -64,10 +64,10 @@ def test_a_camera_cloud_gets_its_pixels_back(
     assert len(dr) == 1 and len(dc) == 1
     np.testing.assert_array_equal(res.points[res.rows, res.cols], pts[order])
     assert np.isfinite(res.points).all(axis=2).sum() == len(pts)
-    # the grid is centred on the principal point, as the camera's image is
-    assert lat.cx == pytest.approx((lat.width - 1) / 2, abs=0.5)
-    assert lat.cy == pytest.approx((lat.height - 1) / 2, abs=0.5)
-    assert lat.width <= 2 * max(cx, w - 1 - cx) + 2 and lat.height <= 2 * max(cy, h - 1 - cy) + 2
+    # the grid spans the returns, and the principal point is found where it lies in it
+    assert (lat.width, lat.height) == (cols.max() - cols.min() + 1, rows.max() - rows.min() + 1)
+    assert lat.cx == pytest.approx(cx - cols.min(), abs=1e-3)
+    assert lat.cy == pytest.approx(cy - rows.min(), abs=1e-3)
 
 
 def test_a_centred_frame_comes_back_as_it_was() -> None:
@@ -80,6 +80,29 @@ def test_a_centred_frame_comes_back_as_it_was() -> None:
     ]
     res = found(organize(flat(grid)[0]))
     np.testing.assert_array_equal(res.points, grid)
+
+
+def test_a_hole_in_the_middle_of_the_view_does_not_hide_the_grid() -> None:
+    # row-major, as PCL and PLY exports keep them, and nothing returned round the image's
+    # centre (a corridor running on out of range)
+    xy = robot_at(2.5, 70.0)
+    grid = render(wall_with_door(), xy, heading_towards(xy), noise_m=0.003)
+    grid[:, 224:416] = np.nan  # the middle 30% of the columns
+    pts, idx = flat(grid)
+    res = found(organize(pts))
+    rows, cols = np.divmod(idx, 640)
+    assert len(np.unique(res.rows - rows)) == 1 and len(np.unique(res.cols - cols)) == 1
+
+
+def test_a_stray_point_does_not_stretch_the_grid() -> None:
+    grid = pinhole(240, 320, 262.5, 262.5, 159.5, 119.5)
+    grid[0, 0] = grid[-1, -1] = (2.0, 2.0 * 159.5 / 262.5, 2.0 * 119.5 / 262.5)  # the corners
+    grid[-1, -1] *= np.array([1.0, -1.0, -1.0], np.float32)
+    pts, _ = flat(grid)
+    stray = np.array([[0.1, 2.0, 0.0]], np.float32)  # off the lattice, far to the left
+    res = found(organize(np.concatenate([pts, stray])))
+    assert res.points.shape == (240, 320, 3) and res.dropped == 1
+    assert res.rows[-1] == -1 and res.cols[-1] == -1
 
 
 def test_colours_follow_their_points() -> None:

@@ -576,8 +576,40 @@ def test_a_table_top_is_not_the_floor_when_the_floor_is_out_of_view() -> None:
     d = res.decision
     assert d.closed_door, d.reason  # the leaf's foot was measured 0.6 m below the table
     on_floor = next(k for k in d.doors[0].checks if k.name == "on_floor")
-    assert on_floor.value is None and on_floor.detail == "no floor in view"
-    assert d.roles[tops[0].id] == "rejected"
+    assert on_floor.value is None
+    assert on_floor.detail == (
+        "no floor in view (the lowest horizontal plane, 0.60 m above the plane's foot, is not "
+        "the floor under it)"
+    )
+
+
+def test_a_hatch_above_the_floor_is_no_door_with_a_pit_in_front() -> None:
+    # a door-sized panel recessed 0.1 m in its wall, its foot 0.45 m above the floor, and a
+    # stairwell 0.6 m deep in the floor to its right: returns seen well below the floor there
+    # say nothing about the floor under the panel, which still fails on_floor as a sill
+    w2, foot, top, rec = 0.45, 0.45, 2.45, 0.1
+    rects = [
+        Rect(0, 0.0, (w2, 0.0), (3.0, 2.8)),
+        Rect(0, 0.0, (-3.0, 0.0), (-w2, 2.8)),
+        Rect(0, 0.0, (-w2, top), (w2, 2.8)),
+        Rect(0, 0.0, (-w2, 0.0), (w2, foot)),
+        Rect(1, w2, (0.0, foot), (rec, top)),
+        Rect(1, -w2, (0.0, foot), (rec, top)),
+        Rect(2, top, (0.0, -w2), (rec, w2)),
+        Rect(2, foot, (0.0, -w2), (rec, w2)),
+        Rect(0, rec, (-w2, foot), (w2, top)),  # the panel
+        Rect(2, 0.0, (-6.0, -0.3), (0.0, 3.0)),  # the floor
+        Rect(2, -0.6, (-6.0, -3.0), (0.0, -0.3)),  # the stairwell's floor
+        Rect(1, -0.3, (-6.0, -0.6), (0.0, 0.0)),  # its side
+        Rect(0, 0.0, (-3.0, -0.6), (-0.3, 0.0)),  # the wall going down into it
+    ]
+    for angle in (70.0, 90.0, 110.0):
+        xy = robot_at(3.0, angle)
+        psi = heading_towards(xy)
+        pts = render(rects, xy, psi, noise_m=0.003)
+        d = detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision
+        assert not d.closed_door
+        assert "on_floor" in d.reason and "+0.4" in d.reason, d.reason
 
 
 def test_a_side_a_cabinet_screens_along_the_whole_edge_asks_no_support_of_it() -> None:

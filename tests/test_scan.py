@@ -624,7 +624,12 @@ CONTENT_ERRORS: list[tuple[str, np.ndarray, str]] = [
     (
         "all zeros",
         np.zeros((30, 40, 3)),
-        "scan has no valid points (every point is (0, 0, 0), no return)",
+        "scan has no valid points (1200 at (0, 0, 0), no return)",
+    ),
+    (
+        "zeros and NaN",
+        np.vstack([np.zeros((200, 3)), np.full((100, 3), np.nan)]),
+        "scan has no valid points (200 at (0, 0, 0), no return; 100 NaN)",
     ),
     (
         "fewer than 100 valid",
