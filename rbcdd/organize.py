@@ -192,8 +192,9 @@ def find_lattice(points: np.ndarray) -> tuple[Lattice, np.ndarray, np.ndarray] |
     inside = (u >= u_lo) & (u <= u_hi) & (v >= v_lo) & (v <= v_hi)
     rows = np.full(n, -1, np.int64)
     cols = np.full(n, -1, np.int64)
-    rows[np.flatnonzero(ahead)[inside]] = v[inside] - v_lo
-    cols[np.flatnonzero(ahead)[inside]] = u[inside] - u_lo
+    placed = np.flatnonzero(ahead)[inside]
+    rows[placed] = v[inside] - v_lo
+    cols[placed] = u[inside] - u_lo
     lattice = Lattice(fx, fy, cu - u_lo, cv - v_lo, width, height, share)
     return lattice, rows, cols
 
@@ -216,10 +217,11 @@ def organize(points: np.ndarray, rgb: np.ndarray | None = None) -> Organized | s
     shared = int((counts[counts > 1] - 1).sum())
     if shared > MAX_SHARED * len(points):
         return f"{shared} of its points share a pixel with another (not one camera's view)"
-    take = np.flatnonzero(keep & (counts[np.where(keep, flat, 0)] == 1))
+    per_point = np.where(keep, counts[np.where(keep, flat, 0)], 0)  # points in its pixel
+    take = np.flatnonzero(per_point == 1)
     if shared:
         # of the points sharing a pixel, the nearest: as the camera would have seen it
-        dup = np.flatnonzero(keep & (counts[np.where(keep, flat, 0)] > 1))
+        dup = np.flatnonzero(per_point > 1)
         order = dup[np.lexsort((np.linalg.norm(points[dup], axis=1), flat[dup]))]
         first = np.ones(len(order), bool)
         first[1:] = flat[order][1:] != flat[order][:-1]

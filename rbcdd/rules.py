@@ -449,15 +449,26 @@ def _hidden_by_furniture(
     if fits[0] == fits[1]:
         return None
     name, (recess, _, _, _) = sides[0] if not fits[0] else sides[1]
-    depth = e.occluder_depth.get(name, math.nan)
+    depth = _deep_occluder(e, name, params)
     if (
         recess > params.recess_max_m
-        and e.clip_reason.get(name) == "occluded"
-        and math.isfinite(depth)
-        and depth > params.recess_max_m
+        and depth is not None
         and abs(depth - recess) <= _face_tol(recess)
     ):
         return name
+    return None
+
+
+def _deep_occluder(e: Extent, name: str, params: RuleParams) -> float | None:
+    """Depth in front of the plane of what occludes its ``name`` edge, when that stands
+    further in front than any frame is deep (``recess_max_m``: furniture, not a jamb)."""
+    depth = e.occluder_depth.get(name, math.nan)
+    if (
+        e.clip_reason.get(name) == "occluded"
+        and math.isfinite(depth)
+        and depth > params.recess_max_m
+    ):
+        return depth
     return None
 
 
@@ -480,16 +491,14 @@ def _screened_side(
     weaker evidence of a reveal or an occluding edge.
     """
     for name, own, other in (("left", left, right), ("right", right, left)):
-        depth = e.occluder_depth.get(name, math.nan)
+        depth = _deep_occluder(e, name, params)
         if (
-            not e.clipped.get("right" if name == "left" else "left")
+            depth is not None
+            and not e.clipped.get("right" if name == "left" else "left")
             and (own is None or own[2] < params.min_support_m)
             and other is not None
             and any(w.id == other[3] for w in walls)
             and other[2] >= params.min_support_m
-            and e.clip_reason.get(name) == "occluded"
-            and math.isfinite(depth)
-            and depth > params.recess_max_m
             and e.occluded_length.get(name, 0.0) >= _SCREENED_SHARE * e.size[1]
         ):
             return name, depth
@@ -808,41 +817,34 @@ def _evaluate(
         # that side says nothing either way: the other side's support alone is measured
         name, depth = screened
         missing = [m for m in missing if m != name]  # nor is its depth asked for (rule 3)
-        sup, found = (sup_r, right) if name == "left" else (sup_l, left)
-        checks.append(
-            Check(
-                2,
-                "between_walls",
-                sup,
-                params.min_support_m,
-                True,
-                sup - params.min_support_m,
-                "m",
-                f"support {sup:.2f} m {'right' if name == 'left' else 'left'} "
-                f"({_support_name(found)}); the {name} side hidden by something "
-                f"{depth:.2f} m in front",
-            )
+        support, found = (sup_r, right) if name == "left" else (sup_l, left)
+        passed2 = True
+        detail2 = (
+            f"support {support:.2f} m {'right' if name == 'left' else 'left'} "
+            f"({_support_name(found)}); the {name} side hidden by something "
+            f"{depth:.2f} m in front"
         )
     else:
         support = min(sup_l, sup_r)
+        passed2 = support >= params.min_support_m and not missing
         detail2 = (
             f"no wall or jamb within {params.max_gap_m} m on the {' and '.join(missing)}"
             if missing
             else f"support {sup_l:.2f} m left ({_support_name(left)}), "
             f"{sup_r:.2f} m right ({_support_name(right)})"
         )
-        checks.append(
-            Check(
-                2,
-                "between_walls",
-                support,
-                params.min_support_m,
-                support >= params.min_support_m and not missing,
-                support - params.min_support_m,
-                "m",
-                detail2,
-            )
+    checks.append(
+        Check(
+            2,
+            "between_walls",
+            support,
+            params.min_support_m,
+            passed2,
+            support - params.min_support_m,
+            "m",
+            detail2,
         )
+    )
     # rule 3
     sides = [(name, s) for name, s in (("left", left), ("right", right)) if s is not None]
     # a side screened from view (rule 2) says nothing of the frame's depth either
