@@ -7,7 +7,7 @@ SHELL   := /bin/bash
 HOST    ?= 127.0.0.1
 PORT    ?= 8080
 
-.PHONY: install system-deps browser-deps demo test lint typecheck bench clean
+.PHONY: install system-deps browser-deps demo test lint typecheck bench screenshots clean
 
 # open3d needs libusb-1.0 at import time; the browser tests need Debian's chromium.
 system-deps:
@@ -44,8 +44,8 @@ demo: install
 	$(BIN)/rbcdd app --host $(HOST) --port $(PORT)
 
 lint: install
-	$(BIN)/ruff check rbcdd app tests benchmarks
-	$(BIN)/ruff format --check rbcdd app tests benchmarks
+	$(BIN)/ruff check rbcdd app tests benchmarks docs
+	$(BIN)/ruff format --check rbcdd app tests benchmarks docs
 
 typecheck: install
 	$(BIN)/mypy
@@ -56,7 +56,12 @@ test: install browser-deps lint typecheck
 bench: install browser-deps
 	$(BIN)/python -m benchmarks.run
 	$(BIN)/python -m benchmarks.app_latency
+	$(BIN)/python -m benchmarks.app_load
 	$(BIN)/python -m benchmarks.generalize
+
+# the debugger's screenshots in docs/images (the README and docs/debugger.md show them)
+screenshots: install browser-deps
+	$(BIN)/python docs/screenshots.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis

@@ -1,307 +1,61 @@
-"""The failures view: read the JSON of ``rbcdd eval``, draw its detection-rate heatmap, and
-list the wrong verdicts so that one click loads the scan behind each.
+"""The failures view: an ``rbcdd eval`` report's detection-rate heatmap and its wrong verdicts,
+each one click away from the scan behind it.
 
-What ``rbcdd eval --out`` writes (:meth:`rbcdd.evaluate.EvalReport.to_json`) is read as is:
-``table2`` a list of ``{"region", "band", "n", "hits", "rate"}`` cells, ``wrong`` a list of
-``{"name", "file" (null for a simulated sample), "label", "outcome" ("fn" or "fp"),
-"decided_by": {"rule", "check", ...}, "summary"}`` and ``source`` (``kind: "protocol"`` with the
-``seed``, ``heading_error_deg`` and ``noise`` that regenerate a sample from its name).
-
-The reader is defensive (the format is young) and also accepts
-
-``table2`` (or ``rates``)
-    angle region -> distance band -> rate, as ``{"0-30": {"1.5-2": 0.93, ...}, ...}``, or a
-    list of rows ``[{"region": "0-30", "1.5-2": 0.93, ...}, ...]``; a rate is a fraction, a
-    percentage (any value above 1 means the table is in percent), or a cell object as below.
-``cells``
-    ``[{"region": "0-30", "band": "1.5-2", "rate": 0.93, "n": 14, "detected": 13}, ...]``; the
-    rate may be given as ``hits / n`` instead (``hits``, ``detected``, ``correct`` or ``tp``).
-``wrong`` (or ``failures``, ``errors``)
-    ``[{"file": "closed_00012.pcd" | "sample": "closed_00012" | {...} | "name": ...,
-    "label": "closed", "predicted": false | "no closed door" | "outcome": "fn",
-    "rule": 2 | "decided_by": {...}, "reason" | "summary": "..."}, ...]``; every key is
-    optional but one of ``file``, ``sample`` or ``name``.
-``protocol`` (optional, else ``source`` when its ``kind`` is "protocol")
-    ``{"seed": 0, "heading_error_deg": 0.0, "noise": "kinect"}``, used to regenerate samples.
-
-Anything else is ignored; what cannot be read raises :class:`ReportError` with the reason.
+The report is read with the library's own reader (:func:`rbcdd.eval.read_report`), in the one
+format ``rbcdd eval --out`` writes. A wrong verdict of the simulated protocol is regenerated
+from its name and the report's ``source`` (seed, heading error, noise); one of a folder of
+files is opened from where the report names it, looked up under the folder the report was
+loaded from, then the served folders. Only the files a report names are served from its folder,
+never the folder's other files (:func:`report_files`).
 """
 
 from __future__ import annotations
 
-import json
-import math
-from dataclasses import dataclass, field
+import functools
+import threading
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
-REGIONS = ("0-30", "30-60", "60-120", "120-150", "150-180")
-BANDS = ("1.5-2", "2-2.5", "2.5-3", "3-3.5")
+import viser
 
+from app.markup import md_text
+from app.scenario import protocol_sample_scan
+from app.sources import ASSETS_DIR, OutsideFolderError, ScanSource, contained, file_source
+from rbcdd.errors import ReportError
+from rbcdd.eval import EvalRecord, EvalReport, heatmap_figure, read_report
+from rbcdd.io import sidecar_path
 
-class ReportError(ValueError):
-    """The evaluation report cannot be read."""
-
-
-@dataclass(frozen=True)
-class WrongVerdict:
-    """One scan the detector got wrong.
-
-    Attributes
-    ----------
-    file : the scan file as the report names it, or None.
-    sample : the simulator sample (a name like ``closed_00012`` or a dict), or None.
-    label : the ground truth.
-    predicted : what the detector said, as text.
-    rule : the rule that decided, as text ("" when not given).
-    reason : the detector's reason, if given.
-    raw : the report's entry as read.
-    """
-
-    file: str | None
-    sample: str | dict[str, Any] | None
-    label: str
-    predicted: str
-    rule: str
-    reason: str
-    raw: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def name(self) -> str:
-        """A short name: the file's name, or the sample's."""
-        if self.file:
-            return Path(self.file).name
-        if isinstance(self.sample, dict):
-            return str(self.sample.get("name") or self.sample.get("index") or "sample")
-        return str(self.sample)
-
-    def title(self) -> str:
-        """``closed_00012.pcd: closed → no closed door (rule 2)``."""
-        rule = f" (rule {self.rule})" if self.rule else ""
-        return f"{self.name}: {self.label} → {self.predicted}{rule}"
+MAX_WRONG_SHOWN = 100
+"""Wrong verdicts listed as buttons (the rest are counted)."""
 
 
-@dataclass(frozen=True)
-class EvalReport:
-    """What the failures view shows.
-
-    Attributes
-    ----------
-    regions, bands : the heatmap's rows and columns.
-    rates : (region, band) -> detection rate in [0, 1] (missing cells are absent).
-    counts : (region, band) -> number of scans, where given.
-    wrong : the wrong verdicts.
-    protocol : the report's ``protocol`` object, or {}.
-    source : where the report came from.
-    """
-
-    def detection_rate(self) -> float | None:
-        """All cells together: weighted by their scan counts where given, else the mean."""
-        if not self.rates:
-            return None
-        weights = {k: self.counts.get(k, 1) for k in self.rates}
-        total = sum(weights.values())
-        if total == 0:
-            return None
-        return sum(self.rates[k] * w for k, w in weights.items()) / total
-
-    regions: tuple[str, ...]
-    bands: tuple[str, ...]
-    rates: dict[tuple[str, str], float]
-    counts: dict[tuple[str, str], int]
-    wrong: tuple[WrongVerdict, ...]
-    protocol: dict[str, Any]
-    source: str = ""
+def predicted_text(record: EvalRecord) -> str:
+    """What the detector said: "closed door" or "no closed door"."""
+    return "closed door" if record.predicted_closed else "no closed door"
 
 
-def _rate(value: Any) -> tuple[float | None, int | None]:
-    if isinstance(value, bool) or value is None:
-        return None, None
-    if isinstance(value, (int, float)):
-        return (float(value) if math.isfinite(value) else None), None
-    if isinstance(value, dict):
-        n = next(
-            (value[k] for k in ("n", "total", "count") if isinstance(value.get(k), (int, float))),
-            None,
-        )
-        rate = next((value[k] for k in ("rate", "detection_rate", "value") if k in value), None)
-        r, _ = _rate(rate)
-        if r is None and n:
-            hit = next(
-                (value[k] for k in ("detected", "correct", "tp", "hits") if k in value), None
-            )
-            if isinstance(hit, (int, float)) and not isinstance(hit, bool):
-                r = float(hit) / float(n)
-        return r, None if n is None else int(n)
-    return None, None
+def label_text(record: EvalRecord) -> str:
+    """The ground truth's label ("closed", "wall", ...)."""
+    t = record.truth
+    if t is None:
+        return "?"
+    return t.label or ("closed" if t.closed else "no closed door")
 
 
-def _order(found: list[str], known: tuple[str, ...]) -> tuple[str, ...]:
-    first = [k for k in known if k in found]
-    return tuple(first + sorted(k for k in found if k not in known))
+def wrong_title(record: EvalRecord) -> str:
+    """``closed_00012: closed → no closed door (rule 2, between_walls)``."""
+    d = record.decided_by
+    rule = f" (rule {d.rule}, {d.check})" if d is not None and d.rule is not None else ""
+    return f"{record.name}: {label_text(record)} → {predicted_text(record)}{rule}"
 
 
-def _text(value: Any) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, bool):
-        return "closed door" if value else "no closed door"
-    return str(value)
-
-
-def parse_report(data: Any, source: str = "") -> EvalReport:
-    """Read an ``rbcdd eval`` report (already decoded from JSON); see the module doc.
-
-    Raises
-    ------
-    ReportError : not an object, or neither a rate table nor a list of wrong verdicts.
-    """
-    if not isinstance(data, dict):
-        raise ReportError(
-            f"{source or 'report'}: expected a JSON object, got {type(data).__name__}"
-        )
-    rates: dict[tuple[str, str], float] = {}
-    counts: dict[tuple[str, str], int] = {}
-
-    def put(region: Any, band: Any, value: Any) -> None:
-        r, n = _rate(value)
-        key = (str(region), str(band))
-        if n is not None:
-            counts[key] = n  # kept without a rate too: an empty cell of the grid
-        if r is not None:
-            rates[key] = r
-
-    table = data.get("table2", data.get("rates"))
-    if isinstance(table, dict):
-        for region, row in table.items():
-            if isinstance(row, dict):
-                for band, value in row.items():
-                    put(region, band, value)
-    elif isinstance(table, list):
-        for row in table:
-            if isinstance(row, dict) and "region" in row:
-                if "band" in row:
-                    put(row["region"], row["band"], row)
-                else:
-                    for band, value in row.items():
-                        if band not in ("region", "total", "Total"):
-                            put(row["region"], band, value)
-    cells = data.get("cells")
-    if isinstance(cells, list):
-        for cell in cells:
-            if isinstance(cell, dict) and "region" in cell and "band" in cell:
-                put(cell["region"], cell["band"], cell)
-    elif isinstance(cells, dict):  # "region|band" or "region,band" keys
-        for key, value in cells.items():
-            parts = str(key).replace("|", ",").split(",")
-            if len(parts) == 2:
-                put(parts[0].strip(), parts[1].strip(), value)
-    # drop total rows/columns some tables carry
-    rates = {k: v for k, v in rates.items() if "total" not in (k[0].lower(), k[1].lower())}
-    counts = {k: v for k, v in counts.items() if "total" not in (k[0].lower(), k[1].lower())}
-    if rates and max(rates.values()) > 1.0 + 1e-9:
-        rates = {k: v / 100.0 for k, v in rates.items()}
-    wrong_raw: list[Any] = next(
-        (data[k] for k in ("wrong", "failures", "errors") if isinstance(data.get(k), list)), []
-    )
-    wrong = [w for w in (_wrong(item) for item in wrong_raw if isinstance(item, dict)) if w]
-    if not rates and not counts and not wrong:
-        raise ReportError(
-            f"{source or 'report'}: no detection rates ('table2' or 'cells') "
-            "and no 'wrong' list found"
-        )
-    cells_seen = set(rates) | set(counts)
-    regions = _order(sorted({k[0] for k in cells_seen}), REGIONS)
-    bands = _order(sorted({k[1] for k in cells_seen}), BANDS)
-    protocol = data.get("protocol")
-    if not isinstance(protocol, dict):
-        src = data.get("source")
-        protocol = src if isinstance(src, dict) and src.get("kind") == "protocol" else {}
-    return EvalReport(regions, bands, rates, counts, tuple(wrong), dict(protocol), source)
-
-
-_OUTCOME_PREDICTED = {"fn": "no closed door", "fp": "closed door"}
-
-
-def _wrong(item: dict[str, Any]) -> WrongVerdict | None:
-    """One entry of the ``wrong`` list, or None when it names no scan."""
-    file = item.get("file") or item.get("path")
-    sample = item.get("sample")
-    if sample is None and not file and isinstance(item.get("name"), str):
-        sample = item["name"]  # a simulated protocol sample: regenerated from its name
-    if not file and sample is None:
-        return None
-    predicted = item.get("predicted", item.get("predicted_closed_door"))
-    if predicted is None:
-        predicted = _OUTCOME_PREDICTED.get(str(item.get("outcome")), "?")
-    raw_decided = item.get("decided_by")
-    decided: dict[str, Any] = raw_decided if isinstance(raw_decided, dict) else {}
-    rule = item.get("rule", item.get("failed_rule"))
-    if rule is None and decided.get("rule") is not None:
-        rule = f"{decided['rule']} ({decided.get('check', '')})".replace(" ()", "")
-    return WrongVerdict(
-        file=str(file) if file else None,
-        sample=sample if isinstance(sample, (str, dict)) else str(sample) if sample else None,
-        label=_text(item.get("label", item.get("truth", "?"))),
-        predicted=_text(predicted) or "?",
-        rule=_text(rule),
-        reason=_text(item.get("reason", item.get("summary"))),
-        raw=item,
-    )
-
-
-def load_report_bytes(content: bytes, source: str) -> EvalReport:
-    """Decode and read a report file's bytes.
-
-    Raises
-    ------
-    ReportError : not UTF-8 JSON, or not a report.
-    """
-    try:
-        data = json.loads(content.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ReportError(f"{source}: not a JSON file: {exc}") from None
-    return parse_report(data, source)
-
-
-HEATMAP_MIN_RATE = 0.5  # the colour scale's lower end (a rate below it is as red as it)
-
-
-def heatmap_figure(report: EvalReport) -> Any:
-    """A plotly heatmap of detection rate, angle region (rows) × distance band (columns)."""
-    try:
-        import plotly.graph_objects as go
-    except ImportError as exc:  # pragma: no cover - plotly is a dependency
-        raise ImportError("the failures heatmap needs plotly: pip install plotly") from exc
-    z = [[report.rates.get((r, b)) for b in report.bands] for r in report.regions]
-
-    def label(r: str, b: str) -> str:
-        rate, n = report.rates.get((r, b)), report.counts.get((r, b))
-        head = "–" if rate is None else f"{100 * rate:.0f}%"
-        return head + ("" if n is None else f"<br>n={n}")
-
-    text = [[label(r, b) for b in report.bands] for r in report.regions]
-    fig = go.Figure(
-        go.Heatmap(
-            z=z,
-            x=[f"{b} m" for b in report.bands],
-            y=[f"{r}°" for r in report.regions],
-            text=text,
-            texttemplate="%{text}",
-            zmin=HEATMAP_MIN_RATE,  # as `rbcdd eval --plot`: the differences that matter show
-            zmax=1.0,
-            colorscale="RdYlGn",
-            colorbar={"title": "rate", "thickness": 10},
-            hovertemplate="%{y} at %{x}: %{z:.0%}<extra></extra>",
-        )
-    )
-    fig.update_layout(
-        title="detection rate",
-        margin={"l": 60, "r": 10, "t": 30, "b": 40},
-        xaxis_title="distance band",
-        yaxis_title="angle region",
-    )
-    return fig
+def protocol_of(report: EvalReport) -> dict[str, Any]:
+    """The settings that regenerate a protocol sample (``seed``, ``heading_error_deg``,
+    ``noise``), or {} for a report of files."""
+    src = report.source
+    if src.get("kind") != "protocol":
+        return {}
+    return {k: src[k] for k in ("seed", "heading_error_deg", "noise") if k in src}
 
 
 def resolve_file(name: str, roots: list[Path]) -> Path | None:
@@ -317,3 +71,151 @@ def resolve_file(name: str, roots: list[Path]) -> Path | None:
             if candidate.is_file():
                 return candidate
     return None
+
+
+def report_files(report: EvalReport, folder: Path) -> tuple[Path, ...]:
+    """The scan files (and their sidecars) a report names that lie in ``folder`` or below it,
+    resolved: what loading the report from that folder lets the app read, and nothing else."""
+    root = folder.resolve()
+    out: list[Path] = []
+    for r in report.wrong:
+        if not r.file:
+            continue
+        found = resolve_file(r.file, [root])
+        if found is None:
+            continue
+        path = found.resolve()
+        if path.is_relative_to(root):
+            out.append(path)
+            side = sidecar_path(path)
+            if side.is_file() and side.resolve().is_relative_to(root):
+                out.append(side.resolve())
+    return tuple(dict.fromkeys(out))
+
+
+class Host(Protocol):
+    """What a tab needs of the debugger session (:class:`app.server.DebuggerApp`)."""
+
+    server: viser.ViserServer
+    folder: Path | None
+    roots: tuple[Path, ...]
+
+    def notify(self, title: str, body: str, color: Any = "red") -> None: ...
+
+    def load_source(self, source: ScanSource) -> None: ...
+
+    def too_large(self, f: viser.UploadedFile) -> bool: ...
+
+
+class FailuresTab:
+    """The Failures tab: load a report (upload, or ``rbcdd app --eval``), see its heatmap and
+    wrong verdicts, and open one.
+
+    Parameters
+    ----------
+    host : the session.
+    tab : the tab's handle, in which the controls are built.
+    """
+
+    def __init__(self, host: Host, tab: viser.GuiTabHandle) -> None:
+        self.host = host
+        self.tab = tab
+        self._lock = threading.Lock()
+        self.report: EvalReport | None = None
+        self.report_dir: Path | None = None
+        self.report_files: tuple[Path, ...] = ()
+        self.plotly: viser.GuiPlotlyHandle | None = None
+        self.buttons: list[viser.GuiButtonHandle] = []
+        gui = host.server.gui
+        with tab:
+            upload = gui.add_upload_button(
+                "Load eval report (JSON)", mime_type=".json,application/json"
+            )
+            self.summary_md = gui.add_markdown("_Load the JSON that `rbcdd eval` writes._")
+            self.wrong_folder = gui.add_folder("Wrong verdicts")
+        upload.on_upload(self._uploaded)
+
+    def _uploaded(self, event: viser.GuiEvent[viser.GuiUploadButtonHandle]) -> None:
+        f = event.target.value
+        if self.host.too_large(f):
+            return
+        self.load_report(f.content, Path(f.name or "report.json").name, None)
+
+    def load_report(self, content: bytes, name: str, folder: Path | None) -> None:
+        """Show the report in ``content``; ``folder`` (where it was read from, None for an
+        upload) is searched for the scan files it names, which alone become readable."""
+        try:
+            report = read_report(content, name)
+        except ReportError as exc:
+            self.host.notify("Cannot read evaluation report", str(exc))
+            return
+        files = report_files(report, folder) if folder is not None else ()
+        with self._lock:
+            self.report, self.report_dir, self.report_files = report, folder, files
+        gui = self.host.server.gui
+        d = report.detection()
+        wrong = report.wrong
+        self.summary_md.content = (
+            f"**{md_text(name)}**: {len(report.records)} scans"
+            + ("" if d.rate is None else f", detection rate {d.rate:.1%} ({d.hits} of {d.n})")
+            + (
+                f", {len(wrong)} wrong verdicts (click one to load it)"
+                if wrong
+                else ", no wrong verdicts"
+            )
+            + (f"; the first {MAX_WRONG_SHOWN} are listed" if len(wrong) > MAX_WRONG_SHOWN else "")
+        )
+        if d.n:
+            fig = heatmap_figure(report)
+            if self.plotly is None:
+                with self.tab:
+                    order = (self.summary_md.order + self.wrong_folder.order) / 2
+                    self.plotly = gui.add_plotly(fig, aspect=1.2, order=order)
+            else:
+                self.plotly.figure = fig
+            self.plotly.visible = True
+        elif self.plotly is not None:
+            self.plotly.visible = False
+        for b in self.buttons:
+            b.remove()
+        self.buttons = []
+        with self.wrong_folder:
+            for w in wrong[:MAX_WRONG_SHOWN]:
+                summary = w.decided_by.describe() if w.decided_by else None
+                b = gui.add_button(wrong_title(w), hint=summary)
+                b.on_click(functools.partial(self.open_wrong, w))
+                self.buttons.append(b)
+
+    def open_wrong(self, w: EvalRecord, event: Any = None) -> None:
+        """Load the scan behind a wrong verdict: its file, or its regenerated sample."""
+        with self._lock:
+            report, report_dir, allowed = self.report, self.report_dir, self.report_files
+        host = self.host
+        label = f"{w.name} ({label_text(w)} → {predicted_text(w)})"
+        if w.file:
+            roots = [r for r in (report_dir, host.folder, ASSETS_DIR) if r is not None]
+            path = resolve_file(w.file, roots)
+            readable = (*host.roots, *allowed)
+            try:
+                if path is None:
+                    raise OutsideFolderError(w.file)
+                contained(path, readable)
+            except OutsideFolderError:
+                # the same words whether the file is missing or outside: a client learns
+                # nothing of what exists on the server, nor where it keeps its folders
+                host.notify(
+                    "Cannot open scan",
+                    f"{Path(w.file).name}: not among the scans this debugger serves",
+                )
+                return
+            host.load_source(file_source(path, label=label, roots=readable))
+            return
+        protocol = protocol_of(report) if report is not None else {}
+        name = w.name
+        host.load_source(
+            ScanSource(
+                key=f"sample:{name}:{sorted(protocol.items())!r}",
+                label=label,
+                loader=lambda: protocol_sample_scan(name, protocol),
+            )
+        )

@@ -20,6 +20,8 @@ from typing import Any
 
 import viser
 
+from app.markup import md_text
+from app.viser_compat import run_javascript
 from rbcdd.errors import ParamError
 from rbcdd.params import STAGE_PARAMS, Params, field_specs
 from rbcdd.pipeline import PipelineResult
@@ -174,20 +176,9 @@ def gui_value(spec: ControlSpec, value: Any) -> Any:
 
 
 def keep_slider_keys_off_camera(server: viser.ViserServer) -> bool:
-    """Send :data:`SLIDER_KEYS_JS` to every browser, now and on each later connection.
-
-    It goes through viser's own message for running client JavaScript (the one
-    ``gui.add_plotly`` uses to load plotly.js); viser keeps that message for replay. Both are
-    viser internals (of 1.1): if a later viser lacks them, nothing is sent and False returned.
-    """
-    try:
-        from viser._messages import RunJavascriptMessage
-
-        queue = server._websock_server.queue_message
-    except (ImportError, AttributeError):
-        return False
-    queue(RunJavascriptMessage(source=SLIDER_KEYS_JS))
-    return True
+    """Send :data:`SLIDER_KEYS_JS` to every browser, now and on each later connection
+    (:func:`app.viser_compat.run_javascript`); False when this viser cannot."""
+    return run_javascript(server, SLIDER_KEYS_JS)
 
 
 def set_value(handle: Any, value: Any) -> None:
@@ -310,7 +301,7 @@ def rule_table(candidate: Candidate, detail: bool = False) -> str:
             f"{PASS if c.passed else FAIL} | {fmt_num(c.margin, c.unit, signed=True)} |"
         )
         if detail:
-            row += f" {c.detail.replace('|', '/')} |"
+            row += f" {md_text(c.detail)} |"
         rows.append(row)
     return "\n".join(rows)
 
@@ -323,13 +314,13 @@ def verdict_word(result: PipelineResult) -> str:
 def headline_markdown(result: PipelineResult | None, scan_label: str, run_note: str = "") -> str:
     """The line above the tabs: the verdict, the scan and which run it came from."""
     if result is None:
-        return f"**Verdict: …** {scan_label}"
-    text = f"### Verdict: {verdict_word(result)}\n\n**{scan_label}**"
+        return f"**Verdict: …** {md_text(scan_label)}"
+    text = f"### Verdict: {verdict_word(result)}\n\n**{md_text(scan_label)}**"
     if result.decision.doors:
         d = result.decision.doors[0]
         text += f" · plane {d.plane_id}: {d.size_text(brief=True, times='×')}"
     if run_note:
-        text += f"\n\n<small>{run_note}</small>"
+        text += f"\n\n<small>{md_text(run_note)}</small>"
     return text
 
 
@@ -338,7 +329,7 @@ def verdict_markdown(result: PipelineResult, max_tables: int = MAX_CANDIDATE_TAB
     d = result.decision
     a = result.align
     lines = [
-        f"**{d.reason}**",
+        f"**{md_text(d.reason)}**",
         "",
         f"heading {a.heading_deg:.1f}° ({a.heading_source}), tilt {a.tilt_deg:.1f}°, "
         f"{len(result.planes.planes)} planes, {len(d.candidates)} candidates",
@@ -439,17 +430,17 @@ def scan_markdown(result: PipelineResult, label: str) -> str:
     # width x height, as cameras and the method give it (the array is rows x columns)
     shape = "×".join(str(x) for x in s.points.shape[-2::-1])
     lines = [
-        f"**{label}**: {shape} points ({'organized' if s.organized else 'unorganized'}), "
+        f"**{md_text(label)}**: {shape} points ({'organized' if s.organized else 'unorganized'}), "
         f"{s.source_frame} frame, {'RGB' if s.rgb is not None else 'no colour'}",
         "",
         f"heading: {result.align.heading_deg:.1f}° ({result.align.heading_source})",
     ]
     truth = s.sidecar.get("label")
     if truth is not None:
-        lines.append(f"ground truth: {truth}")
+        lines.append(f"ground truth: {md_text(truth)}")
     notes = [*s.notes, *result.align.notes]
     if notes:
-        lines += ["", *(f"- {n}" for n in notes)]
+        lines += ["", *(f"- {md_text(n)}" for n in notes)]
     return "\n".join(lines)
 
 

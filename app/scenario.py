@@ -1,5 +1,5 @@
-"""The scenario tab's link to the simulator (:mod:`rbcdd.synth`), kept apart so the app runs
-without it: :func:`simulator` returns None (and the tab says why) when it cannot be imported.
+"""The Scenario tab and its link to the simulator (:mod:`rbcdd.synth`), and the protocol
+samples an evaluation report names.
 
 A :class:`Scenario` is what the tab's controls choose: the scene state, where the robot stands
 around the door (distance, angle from the wall line), how wrong its reported heading is, and
@@ -11,36 +11,18 @@ error, renders the scan and wraps it with its ground-truth sidecar.
 from __future__ import annotations
 
 import dataclasses
-import importlib
+from collections.abc import Callable
 from dataclasses import dataclass
-from types import ModuleType
 from typing import Any
 
-from rbcdd.scan import Scan, make_scan
+import viser
 
-
-def simulator() -> tuple[ModuleType | None, str]:
-    """``(rbcdd.synth, "")`` when the simulator can be used, else ``(None, why not)``."""
-    try:
-        synth = importlib.import_module("rbcdd.synth")
-    except Exception as exc:  # the module is young: any import failure disables the tab
-        return None, f"{type(exc).__name__}: {exc}"
-    missing = [
-        n
-        for n in (
-            "make_sample",
-            "simulate",
-            "GridPosition",
-            "robot_xy",
-            "region_of",
-            "band_of",
-            "STATES",
-        )
-        if not hasattr(synth, n)
-    ]
-    if missing:
-        return None, f"rbcdd.synth lacks {', '.join(missing)}"
-    return synth, ""
+from app.sources import ScanSource
+from rbcdd import synth
+from rbcdd.errors import ParamError
+from rbcdd.io import make_scan
+from rbcdd.regions import band_of, region_of
+from rbcdd.scan import Scan
 
 
 @dataclass(frozen=True)
@@ -73,7 +55,7 @@ class Scenario:
         )
 
 
-def sample_for(synth: ModuleType, sc: Scenario) -> Any:
+def sample_for(sc: Scenario) -> synth.Sample:
     """The simulator's ``Sample`` of a scenario (the reported heading off by exactly its error)."""
     xy = synth.robot_xy(sc.distance_m, sc.angle_deg)
     pos = synth.GridPosition(
@@ -82,8 +64,8 @@ def sample_for(synth: ModuleType, sc: Scenario) -> Any:
         y_m=float(xy[1]),
         distance_m=float(sc.distance_m),
         angle_deg=float(sc.angle_deg),
-        region=synth.region_of(sc.angle_deg),
-        band=synth.band_of(sc.distance_m),
+        region=region_of(sc.angle_deg),
+        band=band_of(sc.distance_m),
     )
     sample = synth.make_sample(sc.state, pos, seed=sc.seed, heading_error_deg=0.0, noise=sc.noise)
     return dataclasses.replace(
@@ -91,7 +73,7 @@ def sample_for(synth: ModuleType, sc: Scenario) -> Any:
     )
 
 
-def scan_of_sample(synth: ModuleType, sample: Any, label: str) -> Scan:
+def scan_of_sample(sample: synth.Sample, label: str) -> Scan:
     """Render a simulator sample into a body-frame :class:`~rbcdd.scan.Scan` with its sidecar."""
     points, sidecar = synth.simulate(sample)
     return make_scan(
@@ -108,66 +90,96 @@ def scenario_scan(sc: Scenario) -> Scan:
 
     Raises
     ------
-    RuntimeError : the simulator is not available.
     rbcdd.errors.ParamError : a setting is out of the simulator's range.
     """
-    synth, why = simulator()
-    if synth is None:
-        raise RuntimeError(f"the simulator is not available: {why}")
-    return scan_of_sample(synth, sample_for(synth, sc), sc.label)
+    return scan_of_sample(sample_for(sc), sc.label)
 
 
-def protocol_sample_scan(spec: str | dict[str, Any], protocol: dict[str, Any]) -> Scan:
+def protocol_sample_scan(name: str, protocol: dict[str, Any]) -> Scan:
     """Regenerate a protocol sample an evaluation report names.
 
     Parameters
     ----------
-    spec : ``"closed_00012"`` (state and protocol position index) or a dict with ``state`` (or
-        ``label``), ``index`` and optionally ``seed``, ``heading_error_deg``, ``noise``; a dict
-        with ``distance_m`` and ``angle_deg`` instead of ``index`` is simulated as a scenario.
+    name : ``"closed_00012"``: the state and the position's index in the protocol grid.
     protocol : the report's protocol settings (``seed``, ``heading_error_deg``, ``noise``).
 
     Raises
     ------
-    ValueError : the spec cannot be read.
-    RuntimeError : the simulator is not available.
+    rbcdd.errors.ParamError : the name or the settings cannot be read.
     """
-    synth, why = simulator()
-    if synth is None:
-        raise RuntimeError(f"the simulator is not available: {why}")
-    opts: dict[str, Any] = dict(protocol)
-    if isinstance(spec, str):
-        name, _, number = spec.rpartition("_")
-        if name not in synth.STATES or not number.isdigit():
-            raise ValueError(
-                f"cannot read sample name {spec!r} (expected STATE_INDEX, e.g. closed_00012)"
-            )
-        opts.update(state=name, index=int(number))
-    else:
-        opts.update(spec)
-        opts.setdefault("state", opts.get("label"))
-    state = opts.get("state")
-    if state not in synth.STATES:
-        raise ValueError(f"sample state must be one of {', '.join(synth.STATES)}; got {state!r}")
-    seed = int(opts.get("seed", 0))
-    noise = str(opts.get("noise", "kinect"))
-    if "index" not in opts and "distance_m" in opts and "angle_deg" in opts:
-        sc = Scenario(
-            str(state),
-            float(opts["distance_m"]),
-            float(opts["angle_deg"]),
-            float(opts.get("heading_error_deg", 0.0)),
-            noise,
-            seed,
+    state, _, number = name.rpartition("_")
+    if state not in synth.STATES or not number.isdigit():
+        raise ParamError(
+            f"cannot read sample name {name[:80]!r} (expected STATE_INDEX, e.g. closed_00012)"
         )
-        return scenario_scan(sc)
     positions = synth.protocol_positions()
-    index = int(opts.get("index", -1))
+    index = int(number)
     if not 0 <= index < len(positions):
-        raise ValueError(
+        raise ParamError(
             f"sample index {index} is outside the protocol grid (0..{len(positions) - 1})"
         )
-    sample = synth.make_sample(
-        str(state), positions[index], seed, float(opts.get("heading_error_deg", 0.0)), noise
-    )
-    return scan_of_sample(synth, sample, f"{state}_{index:05d}")
+    try:
+        seed = int(protocol.get("seed", 0))
+        heading_error = float(protocol.get("heading_error_deg", 0.0))
+    except (TypeError, ValueError):
+        raise ParamError("the report's protocol seed or heading error is not a number") from None
+    noise = str(protocol.get("noise", "kinect"))
+    sample = synth.make_sample(state, positions[index], seed, heading_error, noise)
+    return scan_of_sample(sample, f"{state}_{index:05d}")
+
+
+class ScenarioTab:
+    """The Scenario tab: choose a door state, where the robot stands, how wrong its heading is
+    and the noise, and simulate the scan on the spot.
+
+    Parameters
+    ----------
+    load_source : shows a scan source (:meth:`app.server.DebuggerApp.load_source`).
+    gui : the server's GUI.
+    tab : the tab's handle, in which the controls are built.
+    """
+
+    def __init__(
+        self, load_source: Callable[[ScanSource], None], gui: viser.GuiApi, tab: viser.GuiTabHandle
+    ) -> None:
+        self._load_source = load_source
+        states, noises = tuple(synth.STATES), tuple(synth.NOISE_KINDS)
+        d = Scenario()
+        with tab:
+            self.state = gui.add_dropdown("state", states, initial_value=d.state)
+            self.distance = gui.add_slider(
+                "distance_m", 1.5, 3.5, 0.1, d.distance_m, hint="robot to door centre"
+            )
+            self.angle = gui.add_slider(
+                "angle_deg", 5.0, 175.0, 5.0, d.angle_deg, hint="from the wall line"
+            )
+            self.heading_error = gui.add_slider(
+                "heading_error_deg",
+                -15.0,
+                15.0,
+                0.5,
+                d.heading_error_deg,
+                hint="reported minus true heading",
+            )
+            self.noise = gui.add_dropdown("noise", noises, initial_value=d.noise)
+            self.seed = gui.add_number("seed", d.seed, min=0, max=1_000_000, step=1)
+            simulate = gui.add_button("Simulate scan")
+        simulate.on_click(lambda _: self.simulate())
+
+    def scenario(self) -> Scenario:
+        """What the controls choose."""
+        return Scenario(
+            state=str(self.state.value),
+            distance_m=float(self.distance.value),
+            angle_deg=float(self.angle.value),
+            heading_error_deg=float(self.heading_error.value),
+            noise=str(self.noise.value),
+            seed=int(self.seed.value),
+        )
+
+    def simulate(self) -> None:
+        """Show the scan of the chosen scenario."""
+        sc = self.scenario()
+        self._load_source(
+            ScanSource(key=f"sim:{sc!r}", label=sc.label, loader=lambda: scenario_scan(sc))
+        )

@@ -29,9 +29,7 @@ Run it with ``rbcdd app [SCAN | DIR] [--host HOST] [--port PORT] [--max-upload-m
 
 from __future__ import annotations
 
-import argparse
 import functools
-import ipaddress
 import re
 import sys
 import tempfile
@@ -49,32 +47,25 @@ import viser
 
 from app import panels
 from app.failures import (
-    EvalReport,
-    ReportError,
-    WrongVerdict,
-    heatmap_figure,
-    load_report_bytes,
-    resolve_file,
+    FailuresTab,
 )
 from app.layers import LAYER_TITLES, LAYERS, LEGEND_MARKDOWN, LayerPlan, SceneLayers
-from app.scenario import Scenario, protocol_sample_scan, scenario_scan, simulator
+from app.markup import md_text
+from app.scenario import ScenarioTab
 from app.sources import (
     ASSETS_DIR,
-    OutsideFolderError,
     ScanSource,
-    bundled_scans,
     contained,
-    default_scan,
     file_source,
-    scan_files,
     unique_labels,
 )
-from app.uploads import MB, UploadLimit, too_large_message
+from app.uploads import MB, UploadLimit, lying_message, too_large_message
+from app.viser_compat import wait_sent
 from app.worker import Worker
 from rbcdd.errors import ParamError, RbcddError, ScanError, StageError
+from rbcdd.io import SCAN_SUFFIXES
 from rbcdd.params import Params, parse_params_toml
 from rbcdd.pipeline import Cancelled, Pipeline, PipelineResult
-from rbcdd.scan import SCAN_SUFFIXES
 
 PIPELINE_CACHE_SIZE = 4
 """Pipelines (with their stage caches) kept for recently shown scans."""
@@ -86,7 +77,6 @@ SCENE_GRACE_S = 0.08
 """A result's scene is drawn only if no newer request arrives this soon after its panels, s
 (longer than the 50 ms by which viser's client spaces a dragged slider's values)."""
 NoticeColor = Literal["red", "orange", "yellow", "green", "blue", "gray"]
-UPLOAD_SUFFIXES = (".pcd", ".ply", ".npz", ".xyz")
 DEFAULT_MAX_UPLOAD_MB = 64.0
 """Largest upload accepted by default (scans, parameter files, reports), MB."""
 
@@ -149,8 +139,9 @@ class DebuggerApp:
     eval_report : an ``rbcdd eval`` JSON to show in the failures tab from the start.
     max_upload_mb : largest accepted upload, MB.
     roots : what the app may read besides the uploads folder; by default ``folder`` (or, with
-        no folder, the first scan's file) and the bundled ``assets/``, plus ``eval_report``'s
-        folder. Resolved once, here: a symlink planted later cannot widen them.
+        no folder, the first scan's file) and the bundled ``assets/``. Resolved once, here: a
+        symlink planted later cannot widen them. A report adds only the files it names
+        (:func:`app.failures.report_files`).
     """
 
     def __init__(
@@ -181,16 +172,10 @@ class DebuggerApp:
         if roots is None:
             given = folder if folder is not None else (initial.path or ASSETS_DIR)
             roots = [given, ASSETS_DIR]
-            if eval_report is not None:
-                roots.append(eval_report.parent)
         self.roots: tuple[Path, ...] = tuple(
             dict.fromkeys(Path(r).resolve() for r in (*roots, Path(self._tmp.name)))
         )
         self._n_uploads = 0
-        self._report: EvalReport | None = None
-        self._report_dir: Path | None = None
-        self._plotly: viser.GuiPlotlyHandle | None = None
-        self._wrong_buttons: list[viser.GuiButtonHandle] = []
         self._sources: dict[str, ScanSource] = {}
         for label, path in unique_labels(scans).items():
             self._sources[label] = file_source(path, label=label, roots=self.roots)
@@ -211,7 +196,9 @@ class DebuggerApp:
         self.upload_limit = UploadLimit(server, self.max_upload_bytes, self._upload_refused)
         self.upload_limit.install()
         if eval_report is not None:
-            self._load_report(eval_report.read_bytes(), str(eval_report), eval_report.parent)
+            self.failures.load_report(
+                eval_report.read_bytes(), str(eval_report), eval_report.parent
+            )
         self._submit(f"load {initial.label}")
 
     # ------------------------------------------------------------------------------ GUI
@@ -250,7 +237,7 @@ class DebuggerApp:
             prev_b = gui.add_button("◀ previous scan")
             next_b = gui.add_button("next scan ▶")
             self.upload = gui.add_upload_button(
-                "Upload scan (PCD, PLY, NPZ)", mime_type=",".join(UPLOAD_SUFFIXES)
+                "Upload scan (PCD, PLY, NPZ)", mime_type=",".join(SCAN_SUFFIXES)
             )
             self.upload_frame = gui.add_dropdown(
                 "upload frame",
@@ -276,48 +263,8 @@ class DebuggerApp:
             box.on_update(functools.partial(self._toggled, name))
         snap_viser.on_click(lambda e: self._send_snapshot(e, "viser"))
         snap_html.on_click(lambda e: self._send_snapshot(e, "html"))
-        with tabs.add_tab("Scenario"):
-            self._build_scenario_tab(gui)
-        self.failures_tab = tabs.add_tab("Failures")
-        with self.failures_tab:
-            report_b = gui.add_upload_button(
-                "Load eval report (JSON)", mime_type=".json,application/json"
-            )
-            self.report_md = gui.add_markdown("_Load the JSON that `rbcdd eval` writes._")
-            self.wrong_folder = gui.add_folder("Wrong verdicts")
-        report_b.on_upload(self._report_uploaded)
-
-    def _build_scenario_tab(self, gui: viser.GuiApi) -> None:
-        synth, why = simulator()
-        if synth is None:
-            gui.add_markdown(f"_The simulator (`rbcdd.synth`) is not available: {why}_")
-            return
-        states = tuple(synth.STATES)
-        noises = tuple(getattr(synth, "NOISE_KINDS", ("kinect", "gaussian", "none")))
-        d = Scenario()
-        self.sc_state = gui.add_dropdown(
-            "state", states, initial_value=d.state if d.state in states else states[0]
-        )
-        self.sc_distance = gui.add_slider(
-            "distance_m", 1.5, 3.5, 0.1, d.distance_m, hint="robot to door centre"
-        )
-        self.sc_angle = gui.add_slider(
-            "angle_deg", 5.0, 175.0, 5.0, d.angle_deg, hint="from the wall line"
-        )
-        self.sc_heading = gui.add_slider(
-            "heading_error_deg",
-            -15.0,
-            15.0,
-            0.5,
-            d.heading_error_deg,
-            hint="reported minus true heading",
-        )
-        self.sc_noise = gui.add_dropdown(
-            "noise", noises, initial_value=d.noise if d.noise in noises else noises[0]
-        )
-        self.sc_seed = gui.add_number("seed", d.seed, min=0, max=1_000_000, step=1)
-        sim = gui.add_button("Simulate scan")
-        sim.on_click(lambda _: self._simulate())
+        self.scenario = ScenarioTab(self.load_source, gui, tabs.add_tab("Scenario"))
+        self.failures = FailuresTab(self, tabs.add_tab("Failures"))
 
     # ------------------------------------------------------------------------------ state
 
@@ -338,7 +285,7 @@ class DebuggerApp:
     def _submit(self, cause: str) -> int:
         with self._lock:
             request = Request(self._source, self._params, cause)
-            self.status.content = f"… running ({cause})"
+            self.status.content = f"… running ({md_text(cause)})"
             return self.worker.submit(request)
 
     def set_params(self, params: Params, cause: str) -> None:
@@ -396,10 +343,17 @@ class DebuggerApp:
                 "rbcdd_params.toml", self._params.to_toml().encode("utf-8"), save_immediately=True
             )
 
-    def _upload_refused(self, name: str, n_bytes: int) -> None:
-        self.notify("Upload refused", too_large_message(name, n_bytes, self.max_upload_bytes))
+    def _upload_refused(self, name: str, declared: int, received: int | None = None) -> None:
+        name = Path(name).name or "upload"
+        if received is None:
+            body = too_large_message(name, declared, self.max_upload_bytes)
+        elif received > self.max_upload_bytes:
+            body = too_large_message(name, received, self.max_upload_bytes)
+        else:
+            body = lying_message(name, declared, received)
+        self.notify("Upload refused", body)
 
-    def _too_large(self, f: viser.UploadedFile) -> bool:
+    def too_large(self, f: viser.UploadedFile) -> bool:
         """Refuse (with a notification) an upload over the limit that got through anyway."""
         if len(f.content) <= self.max_upload_bytes:
             return False
@@ -408,7 +362,7 @@ class DebuggerApp:
 
     def _load_params(self, event: viser.GuiEvent[viser.GuiUploadButtonHandle]) -> None:
         f = event.target.value
-        if self._too_large(f):
+        if self.too_large(f):
             return
         try:
             params = parse_params_toml(f.content.decode("utf-8"), f.name or "upload")
@@ -441,7 +395,7 @@ class DebuggerApp:
 
     def _scan_uploaded(self, event: viser.GuiEvent[viser.GuiUploadButtonHandle]) -> None:
         f = event.target.value
-        if self._too_large(f):
+        if self.too_large(f):
             return
         name = Path(f.name or "upload").name
         suffix = Path(name).suffix.lower()
@@ -449,7 +403,7 @@ class DebuggerApp:
             self.notify(
                 "Cannot load upload",
                 f"{name}: unsupported file type {suffix or '(none)'}; "
-                f"use {', '.join(UPLOAD_SUFFIXES)}",
+                f"use {', '.join(SCAN_SUFFIXES)}",
             )
             return
         with self._lock:
@@ -463,19 +417,6 @@ class DebuggerApp:
         )
         frame = str(self.upload_frame.value)
         self.load_source(file_source(path, label=label, frame=frame, roots=self.roots))
-
-    def _simulate(self) -> None:
-        sc = Scenario(
-            state=str(self.sc_state.value),
-            distance_m=float(self.sc_distance.value),
-            angle_deg=float(self.sc_angle.value),
-            heading_error_deg=float(self.sc_heading.value),
-            noise=str(self.sc_noise.value),
-            seed=int(self.sc_seed.value),
-        )
-        self.load_source(
-            ScanSource(key=f"sim:{sc!r}", label=sc.label, loader=lambda: scenario_scan(sc))
-        )
 
     def _picked(self, plane_id: int) -> None:
         """A plane's surface was clicked: select it in the details panel (for every browser)."""
@@ -532,82 +473,6 @@ class DebuggerApp:
         if kind == "html":
             return f"{stem}.html", self.server.scene.as_html().encode("utf-8")
         return f"{stem}.viser", self.server.get_scene_serializer().serialize()
-
-    # ------------------------------------------------------------------------------ failures view
-
-    def _report_uploaded(self, event: viser.GuiEvent[viser.GuiUploadButtonHandle]) -> None:
-        f = event.target.value
-        if self._too_large(f):
-            return
-        self._load_report(f.content, f.name or "report.json", None)
-
-    def _load_report(self, content: bytes, name: str, folder: Path | None) -> None:
-        try:
-            report = load_report_bytes(content, name)
-        except ReportError as exc:
-            self.notify("Cannot read evaluation report", str(exc))
-            return
-        self._report, self._report_dir = report, folder
-        gui = self.server.gui
-        n_cells = len(report.regions) * len(report.bands)
-        rate = report.detection_rate()
-        self.report_md.content = (
-            f"**{name}**: {n_cells} cells"
-            + ("" if rate is None else f", detection rate {rate:.0%}")
-            + (
-                f", {len(report.wrong)} wrong verdicts (click one to load it)"
-                if report.wrong
-                else ", no wrong verdicts"
-            )
-        )
-        if n_cells:
-            fig = heatmap_figure(report)
-            if self._plotly is None:
-                with self.failures_tab:
-                    order = (self.report_md.order + self.wrong_folder.order) / 2
-                    self._plotly = gui.add_plotly(fig, aspect=1.2, order=order)
-            else:
-                self._plotly.figure = fig
-            self._plotly.visible = True
-        elif self._plotly is not None:
-            self._plotly.visible = False
-        for b in self._wrong_buttons:
-            b.remove()
-        self._wrong_buttons = []
-        with self.wrong_folder:
-            for w in report.wrong[:100]:
-                b = gui.add_button(w.title(), hint=w.reason or None)
-                b.on_click(functools.partial(self._open_wrong, w))
-                self._wrong_buttons.append(b)
-
-    def _open_wrong(self, w: WrongVerdict, event: Any = None) -> None:
-        report = self._report
-        if w.file:
-            roots = [r for r in (self._report_dir, self.folder, ASSETS_DIR) if r is not None]
-            path = resolve_file(w.file, roots)
-            if path is None:
-                self.notify(
-                    "Cannot find scan", f"{w.file} (looked in {', '.join(str(r) for r in roots)})"
-                )
-                return
-            try:
-                contained(path, self.roots)
-            except OutsideFolderError as exc:
-                self.notify("Refused", str(exc).replace(str(path), w.file))
-                return
-            label = f"{path.name} ({w.label} → {w.predicted})"
-            self.load_source(file_source(path, label=label, roots=self.roots))
-            return
-        spec = w.sample
-        assert spec is not None
-        protocol = dict(report.protocol) if report else {}
-        self.load_source(
-            ScanSource(
-                key=f"sample:{spec!r}:{sorted(protocol.items())!r}",
-                label=f"{w.name} ({w.label} → {w.predicted})",
-                loader=lambda: protocol_sample_scan(spec, protocol),
-            )
-        )
 
     # ------------------------------------------------------------------------------ worker side
 
@@ -668,7 +533,7 @@ class DebuggerApp:
             self._show_panels(outcome, headline, verdict, timings, scan_info)
             self.worker.note_applied(generation)
             self._scene_behind = (outcome, choice)
-        self._wait_sent(PANELS_LEAD_TIMEOUT_S)
+        wait_sent(self.server, PANELS_LEAD_TIMEOUT_S)
         if self.worker.wait_superseded(generation, SCENE_GRACE_S):
             return True  # the newer request's result draws the scene (or _failed does)
         with self._lock:
@@ -732,29 +597,6 @@ class DebuggerApp:
             if outcome.plan.camera is not None:
                 self._move_cameras(*outcome.plan.camera)
 
-    def _wait_sent(self, timeout: float) -> None:
-        """Return once every browser's connection has taken the messages queued so far.
-
-        Then the next messages travel in a websocket message of their own (viser groups what
-        is queued between two sends). Gives up after ``timeout`` seconds (a slow connection
-        gets both in one message, as before).
-        """
-        self.server.flush()
-        deadline = time.monotonic() + timeout
-        try:
-            # viser 1.1's broadcast buffer: each connection's cursor is the id of the last
-            # message it has taken for sending
-            buffer = self.server._websock_server.get_message_buffer()
-            last = buffer.message_counter - 1
-            cursors = buffer.generator_cursors
-        except AttributeError:  # another viser: give the sender one window (1/60 s) and more
-            time.sleep(min(timeout, 0.03))
-            return
-        while time.monotonic() < deadline:
-            if all(cursor >= last for cursor in tuple(cursors.values())):
-                return
-            time.sleep(0.001)
-
     def _move_cameras(self, position: Any, look_at: Any) -> None:
         pos = np.asarray(position, dtype=np.float64)
         look = np.asarray(look_at, dtype=np.float64)
@@ -811,179 +653,3 @@ class DebuggerApp:
         """Stop the worker and remove the uploads' temporary folder."""
         self.worker.stop()
         self._tmp.cleanup()
-
-
-@dataclass
-class AppHandle:
-    """A running debugger.
-
-    Attributes
-    ----------
-    server : the viser server.
-    app : the session (state, worker, layers).
-    port : the port actually bound (viser moves on when the asked one is taken).
-    url : where to point a browser.
-    """
-
-    server: viser.ViserServer
-    app: DebuggerApp
-    port: int
-    url: str
-    _stopped: bool = False
-
-    def stop(self) -> None:
-        """Stop the worker and the server, and release their threads."""
-        if self._stopped:
-            return
-        self._stopped = True
-        self.app.close()
-        self.server.stop()
-
-
-def _is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
-
-
-def exposure_warning(host: str, port: int, folder: Path | None) -> str | None:
-    """The warning printed when the server listens beyond loopback (None on loopback)."""
-    if _is_loopback(host):
-        return None
-    where = f"the scans in {folder}" if folder else "the scans it serves"
-    return (
-        f"warning: listening on {host}: anyone who can reach port {port} can read {where} "
-        "and upload files to this machine"
-    )
-
-
-def resolve_source(source: str | Path | None) -> tuple[list[Path], ScanSource, Path | None]:
-    """The scan list, the first scan and the served folder for a command-line source.
-
-    Raises
-    ------
-    ScanError : the path does not exist, or a folder holds no scan.
-    """
-    bundled = bundled_scans()
-    if source is None:
-        first = default_scan()
-        if first is None:
-            raise ScanError(f"no bundled scan under {ASSETS_DIR}; give a scan file or folder")
-        return bundled, file_source(first), None
-    p = Path(source)
-    if p.is_dir():
-        found = scan_files(p)
-        if not found:
-            raise ScanError(f"{p}: no scan files ({', '.join(SCAN_SUFFIXES)}) in this folder")
-        labels = unique_labels(found)
-        first_label = next(iter(labels))
-        return found, file_source(labels[first_label], label=first_label), p
-    if not p.is_file():
-        raise ScanError(f"{p}: no such file or folder")
-    return [p, *(b for b in bundled if b.resolve() != p.resolve())], file_source(p), None
-
-
-def serve(
-    source: str | None,
-    host: str = "127.0.0.1",
-    port: int = 8080,
-    block: bool = True,
-    eval_report: str | None = None,
-    max_upload_mb: float = DEFAULT_MAX_UPLOAD_MB,
-) -> AppHandle:
-    """Start the debugger.
-
-    Parameters
-    ----------
-    source : a scan file, a folder of scans, or None for the bundled default scan.
-    host : interface to bind; anything but loopback prints a warning.
-    port : port to bind; 0 picks a free one (read ``handle.port``).
-    block : serve until interrupted (Ctrl-C), then stop; otherwise return at once.
-    eval_report : an ``rbcdd eval`` JSON file to show in the failures tab.
-    max_upload_mb : largest upload accepted (scans, parameter files, reports), MB.
-
-    Returns
-    -------
-    AppHandle
-
-    Raises
-    ------
-    ScanError : ``source`` is missing or a folder without scans.
-    ParamError : ``max_upload_mb`` is not positive.
-    """
-    if not max_upload_mb > 0:
-        raise ParamError(f"max_upload_mb must be > 0; got {max_upload_mb}")
-    scans, first, folder = resolve_source(source)
-    report = Path(eval_report) if eval_report else None
-    if report is not None and not report.is_file():
-        raise ScanError(f"{report}: no such evaluation report")
-    server = viser.ViserServer(host=host, port=port, label="rbcdd debugger", verbose=False)
-    try:
-        app = DebuggerApp(server, scans, first, folder, report, max_upload_mb=max_upload_mb)
-    except BaseException:
-        server.stop()
-        raise
-    bound = server.get_port()
-    shown_host = "localhost" if host in ("0.0.0.0", "::") else host
-    url = f"http://{shown_host}:{bound}"
-    print(f"rbcdd app: {first.label} at {url}", flush=True)
-    warning = exposure_warning(host, bound, folder)
-    if warning is not None:
-        print(warning, file=sys.stderr, flush=True)
-    handle = AppHandle(server, app, bound, url)
-    if block:
-        try:
-            while True:
-                time.sleep(3600)
-        except KeyboardInterrupt:
-            pass
-        finally:
-            handle.stop()
-    return handle
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``rbcdd app [SCAN | DIR] [--host HOST] [--port PORT] [--eval REPORT] [--max-upload-mb N]``.
-
-    ``--max-upload-mb`` is read here; ``rbcdd app`` (``rbcdd.cli_more``) must pass it through.
-    """
-    parser = argparse.ArgumentParser(
-        prog="rbcdd app", description="Visual debugger of the closed-door detector (a browser app)."
-    )
-    parser.add_argument(
-        "source", nargs="?", help="a scan file or a folder of scans (default: bundled sample)"
-    )
-    parser.add_argument("--host", default="127.0.0.1", help="interface to bind (default 127.0.0.1)")
-    parser.add_argument(
-        "--port", type=int, default=8080, help="port (default 8080; 0 picks a free one)"
-    )
-    parser.add_argument(
-        "--eval", dest="eval_report", help="an `rbcdd eval` JSON report for the failures tab"
-    )
-    parser.add_argument(
-        "--max-upload-mb",
-        type=float,
-        default=DEFAULT_MAX_UPLOAD_MB,
-        help=f"largest upload accepted, MB (default {DEFAULT_MAX_UPLOAD_MB:g})",
-    )
-    args = parser.parse_args(argv)
-    try:
-        serve(
-            args.source,
-            host=args.host,
-            port=args.port,
-            block=True,
-            eval_report=args.eval_report,
-            max_upload_mb=args.max_upload_mb,
-        )
-    except (ScanError, ParamError) as exc:
-        print(f"rbcdd app: {exc}", file=sys.stderr)
-        return 2
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

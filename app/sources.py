@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rbcdd.errors import ScanError
-from rbcdd.scan import SCAN_SUFFIXES, Scan, load_scan, sidecar_path
+from rbcdd.io import SCAN_SUFFIXES, load_scan, sidecar_path
+from rbcdd.scan import Scan
 
 ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
 """The repository's ``assets/`` folder (bundled scans)."""
@@ -41,7 +42,10 @@ def contained(path: str | Path, roots: Sequence[Path]) -> Path:
     OutsideFolderError : ``path`` resolves outside every root. The message names the path as
         asked, never where a symlink points.
     """
-    resolved = Path(path).resolve()
+    try:
+        resolved = Path(path).resolve()
+    except (RuntimeError, OSError):  # a symbolic link loop
+        raise OutsideFolderError(f"{path}: a symbolic link loop; refused") from None
     for root in roots:
         if resolved.is_relative_to(Path(root).resolve()):
             return resolved

@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from rbcdd import synth
-from rbcdd.scan import write_scan
+from rbcdd.io import write_scan
 
 OUT = Path(__file__).resolve().parent / "sim"
 CASES = (("closed", 2.5, 90.0), ("open", 2.5, 60.0), ("wall", 2.5, 90.0))

@@ -238,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"the app benchmark needs {CHROMIUM}: apt-get install chromium", file=sys.stderr)
         return 2
     sys.path.insert(0, str(ROOT))
-    from app.server import serve
+    from app.main import serve
 
     handle = serve(args.scan, port=0, block=False)
     rows = []

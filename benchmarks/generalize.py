@@ -34,10 +34,10 @@ from typing import Any
 import numpy as np
 
 from rbcdd import synth
-from rbcdd.evaluate import protocol_subset, spread_subset
+from rbcdd.eval import protocol_subset, spread_subset
+from rbcdd.io import make_scan
 from rbcdd.params import Params, load_params
 from rbcdd.pipeline import detect
-from rbcdd.scan import make_scan
 from rbcdd.synth import Sample
 
 STATES = ("closed", "open", "half_open", "wall", "niche")

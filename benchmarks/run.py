@@ -19,10 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from rbcdd.organize import organize
+from rbcdd.io import load_scan, make_scan
+from rbcdd.io.organize import organize
 from rbcdd.params import Params
 from rbcdd.pipeline import STAGES, Pipeline
-from rbcdd.scan import Scan, load_scan, make_scan
+from rbcdd.scan import Scan
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
 
@@ -99,14 +100,14 @@ def main(argv: list[str] | None = None) -> int:
     grid_ms = [organize_ms(scan, args.repeat) for _, scan in all_scans]
     print(
         "putting each scan's points back on its grid from an unorganized copy (loading, "
-        f"rbcdd.organize): median {statistics.median(grid_ms):.1f} ms, "
+        f"rbcdd.io.organize): median {statistics.median(grid_ms):.1f} ms, "
         f"at most {max(grid_ms):.1f} ms"
     )
     return 0
 
 
 def organize_ms(scan: Scan, repeat: int) -> float:
-    """Median milliseconds :func:`rbcdd.organize.organize` takes over the scan's valid points
+    """Median milliseconds :func:`rbcdd.io.organize.organize` takes over the scan's valid points
     in an unorganized copy (NaNs dropped, as a PLY export has them)."""
     flat = scan.points.reshape(-1, 3)
     flat = flat[np.isfinite(flat).all(axis=1)]

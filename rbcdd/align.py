@@ -1,7 +1,7 @@
 """Levelling and heading alignment (stage ``align``).
 
 The method rotates the cloud about +z by the robot's heading so that the walls facing the
-robot become parallel to the y-z plane (CONVENTIONS.md: ``p_aligned = R_z(psi) p_body``).
+robot become parallel to the y-z plane (``docs/conventions.md``: ``p_aligned = R_z(psi) p_body``).
 Two things the paper assumes away are handled here:
 
 - a tilted sensor (the floor's normal is not +z): the cloud is levelled first, from the
@@ -64,7 +64,7 @@ class AlignResult:
 
 
 def rot_z(psi_deg: float) -> np.ndarray:
-    """``R_z(psi)`` of CONVENTIONS.md, psi in degrees."""
+    """``R_z(psi)`` of ``docs/conventions.md``, psi in degrees."""
     c, s = math.cos(math.radians(psi_deg)), math.sin(math.radians(psi_deg))
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 

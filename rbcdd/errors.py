@@ -26,3 +26,7 @@ class StageError(RbcddError):
     def __init__(self, stage: str, message: str) -> None:
         super().__init__(f"stage '{stage}' failed: {message}")
         self.stage = stage
+
+
+class ReportError(RbcddError, ValueError):
+    """An evaluation report cannot be read: not JSON, not of rbcdd's format, or malformed."""

@@ -6,7 +6,7 @@ generated from that metadata, so a new threshold is one field.
 
 Defaults are the method's values (neighbours 30, smoothness 3 degrees, curvature 1.0, RANSAC
 distance 0.01 m, door 0.9 m x 2.0 m) where the paper gives them; the rest are documented
-choices (README, "Using it" and "How it decides"; the sweeps under "Accuracy").
+choices, each with its reason in ``docs/method.md`` (the evidence in ``docs/accuracy.md``).
 """
 
 from __future__ import annotations
@@ -45,6 +45,12 @@ def _flag(default: bool, doc: str) -> Any:
     return field(default=default, metadata={"doc": doc})
 
 
+def _shown(value: Any) -> str:
+    """A value as a message shows it: its repr, cut to a readable length."""
+    text = repr(value) if not isinstance(value, int) or abs(value) < 10**30 else "a huge number"
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 class _Validated:
     """Mixin: checks every field against its declared type, range or choices."""
 
@@ -58,7 +64,7 @@ class _Validated:
             if "choices" in meta:
                 if not isinstance(value, str) or value not in meta["choices"]:
                     raise ParamError(
-                        f"{name} must be one of {', '.join(meta['choices'])}; got {value!r}"
+                        f"{name} must be one of {', '.join(meta['choices'])}; got {_shown(value)}"
                     )
             elif "range" in meta:
                 if value is None and meta.get("optional"):
@@ -66,22 +72,24 @@ class _Validated:
                 lo, hi = meta["range"]
                 is_int = f.type in ("int", int)
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
-                    raise ParamError(f"{name} must be a number in [{lo}, {hi}]; got {value!r}")
+                    raise ParamError(
+                        f"{name} must be a number in [{lo}, {hi}]; got {_shown(value)}"
+                    )
                 if is_int and isinstance(value, float) and not value.is_integer():
                     raise ParamError(
-                        f"{name} must be a whole number in [{lo}, {hi}]; got {value!r}"
+                        f"{name} must be a whole number in [{lo}, {hi}]; got {_shown(value)}"
                     )
                 # math.isfinite on a huge int overflows; the comparison alone refuses it
                 if (isinstance(value, float) and not math.isfinite(value)) or not lo <= value <= hi:
                     raise ParamError(
                         f"{name} must be in [{lo}, {hi}]"
                         + (f" {meta['unit']}" if meta["unit"] else "")
-                        + f"; got {value!r}"
+                        + f"; got {_shown(value)}"
                     )
                 if is_int and not isinstance(value, int):
                     object.__setattr__(self, f.name, int(value))
             elif not isinstance(value, bool):
-                raise ParamError(f"{name} must be true or false; got {value!r}")
+                raise ParamError(f"{name} must be true or false; got {_shown(value)}")
         self._check_consistency()
 
     def _check_consistency(self) -> None:
@@ -333,7 +341,9 @@ class Params:
         for section, klass in STAGE_PARAMS.items():
             value = getattr(self, section)
             if not isinstance(value, klass):
-                raise ParamError(f"Params.{section} must be a {klass.__name__}; got {value!r}")
+                raise ParamError(
+                    f"Params.{section} must be a {klass.__name__}; got {_shown(value)}"
+                )
 
     def replace(self, dotted: str, value: Any) -> Params:
         """Return a copy with one field changed, e.g. ``replace("segment.smoothness_deg", 4.0)``."""
@@ -405,30 +415,89 @@ def field_specs(section: str) -> list[dataclasses.Field[Any]]:
     return list(dataclasses.fields(STAGE_PARAMS[section]))  # type: ignore[arg-type]
 
 
+MAX_PARAMS_BYTES = 1024 * 1024
+"""Largest parameter file read (a complete one is about 1.5 kB)."""
+
+
 def parse_params_toml(text: str, source: str = "<toml>") -> Params:
-    """Parse TOML text into :class:`Params`; errors name the source and the field."""
+    """Parse TOML text into :class:`Params`; errors name the source and the field.
+
+    Raises
+    ------
+    ParamError : not TOML, larger than :data:`MAX_PARAMS_BYTES`, nested deeper than a TOML
+        parser can follow, a number too long to read, or a field that is unknown, of the
+        wrong type or out of range.
+    """
+    if len(text) > MAX_PARAMS_BYTES:
+        raise ParamError(
+            f"{source}: {len(text)} characters; a parameter file is at most "
+            f"{MAX_PARAMS_BYTES // 1024} kB"
+        )
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ParamError(f"{source}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ParamError(f"{source}: not valid TOML: nested too deeply") from None
+    except ValueError:  # an integer of thousands of digits, beyond Python's conversion limit
+        raise ParamError(f"{source}: holds a number too long to read") from None
     try:
         return Params.from_dict(data)
     except TypeError as exc:  # a wrong-typed value that dataclass construction rejects
-        raise ParamError(f"{source}: {exc}") from None
+        raise ParamError(f"{source}: {str(exc)[:200]}") from None
     except ParamError as exc:
         raise ParamError(f"{source}: {exc}") from None
 
 
 def load_params(path: str | Path) -> Params:
-    """Read a parameter file written by :meth:`Params.to_toml` (or by hand)."""
+    """Read a parameter file written by :meth:`Params.to_toml` (or by hand).
+
+    Raises
+    ------
+    ParamError : the file cannot be read, is too large, or is not a valid parameter file.
+    """
     p = Path(path)
     try:
+        size = p.stat().st_size
+        if size > MAX_PARAMS_BYTES:
+            raise ParamError(
+                f"{p}: {size} bytes; a parameter file is at most {MAX_PARAMS_BYTES // 1024} kB"
+            )
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise ParamError(f"{p}: cannot read parameters: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
         raise ParamError(f"{p}: not a UTF-8 text file") from None
     return parse_params_toml(text, str(p))
+
+
+def reference_markdown() -> str:
+    """Every parameter as markdown, a table per section: the key, its default, unit, range or
+    choices, and what it does (``rbcdd params --markdown``; ``docs/method.md`` holds it)."""
+    out: list[str] = []
+    for section, klass in STAGE_PARAMS.items():
+        doc = (klass.__doc__ or "").strip().replace("``", "`")
+        out += [f"### `[{section}]`", "", doc, ""]
+        out += ["| key | default | unit | range | what it does |", "|---|---|---|---|---|"]
+        for f in dataclasses.fields(klass):  # type: ignore[arg-type]
+            meta = f.metadata
+            default = f.default
+            shown = (
+                "(none)"
+                if default is None
+                else ("true" if default is True else "false" if default is False else f"{default}")
+            )
+            if "choices" in meta:
+                allowed = ", ".join(f"`{c}`" for c in meta["choices"])
+            elif "range" in meta:
+                lo, hi = meta["range"]
+                allowed = f"{lo:g} to {hi:g}" + (", or empty" if meta.get("optional") else "")
+            else:
+                allowed = "true, false"
+            unit = meta.get("unit", "") or ""
+            out.append(f"| `{f.name}` | {shown} | {unit} | {allowed} | {meta['doc']} |")
+        out.append("")
+    return "\n".join(out).rstrip() + "\n"
 
 
 def save_params(params: Params, path: str | Path) -> None:

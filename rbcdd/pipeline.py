@@ -154,7 +154,7 @@ def aligned_to_source(result: PipelineResult, xyz_aligned: np.ndarray) -> np.nda
 
 
 def to_json(result: PipelineResult, file: str | None = None) -> dict[str, Any]:
-    """The ``rbcdd detect --json`` object of CONVENTIONS.md (plus explanatory extras)."""
+    """The ``rbcdd detect --json`` object of ``docs/conventions.md``."""
     d = result.decision
     doors = []
     for c in d.doors:

@@ -14,7 +14,7 @@ under ``curvature``.
   method lacks: neighbours more than ``edge_base_m + edge_quad * range²`` off each other's
   tangent plane are not joined, so a door leaf recessed behind its wall is not grown into it.
 
-Then two repairs of what the method's parameters do to real depth data (METHOD.md):
+Then two repairs of what the method's parameters do to real depth data (``docs/method.md``):
 ``split_layers`` splits a region holding two parallel layers (a recess the per-pixel test
 could not separate under noise), and ``merge_coplanar`` merges touching coplanar regions that
 depth quantization broke apart. A third, ``facing_layers``, gathers the obliquely seen points

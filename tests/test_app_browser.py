@@ -1,16 +1,17 @@
 """End-to-end tests of the debugger in a real browser (Debian's chromium through Playwright).
 
 One app (port 0, in-process) and one page serve the whole module, in order: the layers and
-their toggles, the verdicts of a closed-door and a no-door scan (with the README's screenshots),
+their toggles, the verdicts of a closed-door and a no-door scan,
 a decision threshold moved past the measured value, a slider stepped with the arrow keys (which
 must not turn the camera), two pages sharing one session, a click on a plane, loading another
 scan, a corrupt upload, a bad parameter file, the scene snapshots (HTML and ``.viser``)
-downloaded and opened, a simulated scan, and a clean stop.
+downloaded and opened, a simulated scan, a scan given with its sidecar, and a clean stop.
 """
 
 from __future__ import annotations
 
 import re
+import shutil
 import threading
 import time
 from collections.abc import Iterator
@@ -21,17 +22,16 @@ import numpy as np
 import pytest
 
 from app.layers import CLOUD_DEPS, LAYER_TITLES, LAYERS, verdict_text
-from app.server import AppHandle, serve
-from app.sources import ASSETS_DIR
+from app.main import AppHandle, serve
+from app.sources import ASSETS_DIR, OutsideFolderError, contained
+from rbcdd.io import load_scan
 from rbcdd.params import Params, parse_params_toml
 from rbcdd.pipeline import Pipeline
-from rbcdd.scan import load_scan
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 OFFICE = ASSETS_DIR / "real" / "office1.pcd"
 NO_DOOR = ASSETS_DIR / "real" / "capture0001.pcd"
-SCREENSHOTS = ASSETS_DIR / "screenshots"
 VIEWPORT = {"width": 1280, "height": 800}
 TIMEOUT_MS = 45_000  # software WebGL on a shared CI box is slow; the waits end as soon as it shows
 
@@ -190,10 +190,9 @@ def test_closed_door_verdict_with_rule_table(page: Any, app: AppHandle) -> None:
     assert "✓ pass" in text and "threshold" in text and "margin" in text
     for stage in ("align", "normals", "segment", "planes", "extents", "rules"):
         assert page.get_by_role("cell", name=stage, exact=True).count() >= 1
-    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
     close_notifications(page)
     page.wait_for_timeout(1500)  # a few frames of the software renderer
-    page.screenshot(path=str(SCREENSHOTS / "closed_door.png"))
+    assert page.screenshot().startswith(b"\x89PNG")
 
 
 def test_decision_threshold_past_the_measured_value_flips_the_verdict(
@@ -319,7 +318,7 @@ def test_loading_another_scan_updates_everything(page: Any, app: AppHandle) -> N
     wait_text(page, shown.result.decision.reason)
     close_notifications(page)
     page.wait_for_timeout(1500)
-    page.screenshot(path=str(SCREENSHOTS / "no_door.png"))
+    assert page.screenshot().startswith(b"\x89PNG")
     # next / previous walk the scan list
     labels = list(app.app._sources)
     after = labels[(labels.index(NO_DOOR.name) + 1) % len(labels)]
@@ -427,10 +426,8 @@ def test_snapshot_buttons_download_the_scene(
 
 
 def test_simulate_button_shows_a_simulated_scan(page: Any, app: AppHandle) -> None:
-    from app.scenario import Scenario, simulator
+    from app.scenario import Scenario
 
-    if simulator()[0] is None:
-        pytest.skip("simulator not available")
     idle(app)
     open_tab(page, "Scenario")
     control(page, "state").click()
@@ -447,6 +444,31 @@ def test_simulate_button_shows_a_simulated_scan(page: Any, app: AppHandle) -> No
     word = "CLOSED DOOR" if shown.result.decision.closed_door else "no closed door"
     assert f"Verdict: {word}" in headline(page)
     assert expected in app.app.scan_pick.options, "a shown simulation joins the scan list"
+
+
+def test_a_scan_given_with_its_sidecar_is_shown_with_it(browser: Any, tmp_path: Path) -> None:
+    """``rbcdd app folder/scan.pcd`` with ``scan.json`` beside it: the sidecar is read (the
+    optical frame it names gives the closed door), the folder is served and nothing above."""
+    folder = tmp_path / "robot" / "scans"
+    folder.mkdir(parents=True)
+    shutil.copyfile(OFFICE, folder / "hall.pcd")
+    shutil.copyfile(OFFICE.with_suffix(".json"), folder / "hall.json")
+    shutil.copyfile(NO_DOOR, tmp_path / "robot" / "above.pcd")
+    handle = serve(str(folder / "hall.pcd"), port=0, block=False)
+    visitor = browser.new_page(viewport=VIEWPORT)
+    visitor.set_default_timeout(TIMEOUT_MS)
+    try:
+        visitor.goto(handle.url)
+        visitor.get_by_text("Verdict: CLOSED DOOR").wait_for()
+        assert "hall.pcd" in headline(visitor)
+        shown = handle.app.shown
+        assert shown is not None and shown.result.scan.source_frame == "optical"
+        assert folder.resolve() in handle.app.roots
+        with pytest.raises(OutsideFolderError):
+            contained(tmp_path / "robot" / "above.pcd", handle.app.roots)
+    finally:
+        visitor.close()
+        handle.stop()
 
 
 def _threads() -> set[threading.Thread]:

@@ -5,8 +5,8 @@ In-process tests drive the same functions the GUI callbacks call (``_scan_upload
 a folder it must never read; browser tests (marked) repeat the essentials through chromium:
 
 - uploads: every file of the bad-input corpus (tests/bad_inputs.py, without its slow case)
-  gives a notification naming the problem and the previous scan stays on screen (summary
-  written to ``assets/reliability/bad_inputs.json``); uploads over the size limit are refused
+  gives a notification naming the problem and the previous scan stays on screen
+  (``python -m benchmarks.reliability`` prints the table); uploads over the size limit are refused
   as soon as the browser announces them, with a message naming the limit;
 - access: loopback by default, a warning otherwise; ``..``, absolute paths and symlinks out of
   the served folder are refused wherever a client can name a file;
@@ -31,18 +31,18 @@ from typing import Any
 import numpy as np
 import pytest
 import viser
-from bad_inputs import make_corpus
 from viser import _messages
 
-import app.server as app_server
+import app.main as app_main
 import rbcdd.pipeline
-from app.server import DEFAULT_MAX_UPLOAD_MB, AppHandle, exposure_warning, main, serve
+from app.main import AppHandle, exposure_warning, main, serve
+from app.server import DEFAULT_MAX_UPLOAD_MB
 from app.sources import ASSETS_DIR, OutsideFolderError, contained, file_source, scan_files
+from benchmarks.bad_inputs import make_corpus
 from rbcdd.errors import ParamError
 
 OFFICE = ASSETS_DIR / "real" / "office1.pcd"
 NO_DOOR = ASSETS_DIR / "real" / "capture0001.pcd"
-RELIABILITY = ASSETS_DIR / "reliability"
 MAX_UPLOAD_MB = 1.0
 
 
@@ -71,7 +71,7 @@ def hard_app(tree: Path) -> Iterator[tuple[AppHandle, str]]:
     """The app serving ``served/`` with a small upload limit, as if bound beyond loopback."""
     err = io.StringIO()
     with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stderr(err):
-        mp.setattr(app_server, "_is_loopback", lambda host: False)
+        mp.setattr(app_main, "_is_loopback", lambda host: False)
         handle = serve(str(tree / "served"), port=0, block=False, max_upload_mb=MAX_UPLOAD_MB)
     assert handle.app.wait_idle(60)
     yield handle, err.getvalue()
@@ -117,7 +117,6 @@ def test_bad_input_corpus_through_the_upload_path(
     corpus = tmp_path / "corpus"
     cases = make_corpus(corpus)
     assert not any(c.slow for c in cases)
-    summary = []
     show(handle, "a_office.pcd")
     for case in cases:
         before = app.shown
@@ -134,7 +133,6 @@ def test_bad_input_corpus_through_the_upload_path(
             assert note.title in ("Cannot load scan", "Cannot load upload"), case.name
             assert case.name in note.body and case.message in note.body, (case.name, note.body)
             assert app.shown is before, f"{case.name}: the previous scan must stay"
-            ended = f"refused: {note.body}"
         else:
             shown = app.shown
             assert shown is not None and shown is not before, case.name
@@ -144,31 +142,7 @@ def test_bad_input_corpus_through_the_upload_path(
                 assert shown.result.decision.closed_door is case.closed_door, case.name
             if case.note:
                 assert any(case.note in n for n in shown.result.scan.notes), case.name
-            ended = (
-                "verdict: "
-                + ("closed door" if shown.result.decision.closed_door else "no closed door")
-                + (f" ({case.note})" if case.note else "")
-            )
             show(handle, "a_office.pcd")
-        summary.append(
-            {
-                "file": case.name,
-                "what": case.what,
-                "expectation": case.expect
-                + (f": {case.message}" if case.message else "")
-                + (" (through its sidecar; an upload has none)" if case.extra else ""),
-                "ended": ended,
-                "previous_scan_kept": expect != "error" or app.shown is before,
-            }
-        )
-    RELIABILITY.mkdir(parents=True, exist_ok=True)
-    (RELIABILITY / "bad_inputs.json").write_text(
-        json.dumps(
-            {"test": "tests/test_app_hardening.py", "path": "upload", "cases": summary}, indent=2
-        )
-        + "\n",
-        encoding="utf-8",
-    )
     # still usable: a change runs on the scan on screen
     app._param_changed("rules.min_door_points", 150)
     drain(handle)
@@ -184,25 +158,25 @@ def test_upload_limit_refuses_before_reading(hard_app: tuple[AppHandle, str]) ->
     limit = int(MAX_UPLOAD_MB * 1024 * 1024)
     assert app.upload_limit.max_bytes == limit
     handlers = handle.server._websock_server._incoming_handlers[_messages.FileTransferStartUpload]
-    assert app.upload_limit._start in handlers, "the limit is not in front of viser's handler"
-    assert gui._handle_file_transfer_start not in handlers
+    assert gui._handle_file_transfer_start not in handlers, "the limit is not in front of viser's"
+    (start,) = handlers
     uuid = app.upload._impl.uuid
     big = start_message(limit + 1)
     big.source_component_uuid = uuid
-    app.upload_limit._start(0, big)
+    start(0, big)
     assert big.transfer_uuid not in gui._current_file_upload_states, "its parts would be kept"
     assert app.notices[-1].title == "Upload refused"
     assert "big.pcd" in app.notices[-1].body and "limited to 1 MB" in app.notices[-1].body
     small = start_message(limit)
     small.source_component_uuid = uuid
-    app.upload_limit._start(0, small)
+    start(0, small)
     assert small.transfer_uuid in gui._current_file_upload_states, "within the limit: accepted"
     gui._current_file_upload_states.pop(small.transfer_uuid)
     # the callbacks check again (in case the early check could not be installed)
     before = app.shown
     app._scan_uploaded(upload_event("huge.pcd", b"\0" * (limit + 1)))
     app._load_params(upload_event("huge.toml", b"#" * (limit + 1)))
-    app._report_uploaded(upload_event("huge.json", b" " * (limit + 1)))
+    app.failures._uploaded(upload_event("huge.json", b" " * (limit + 1)))
     drain(handle)
     assert [n.title for n in app.notices[-3:]] == ["Upload refused"] * 3
     assert app.shown is before
@@ -210,7 +184,7 @@ def test_upload_limit_refuses_before_reading(hard_app: tuple[AppHandle, str]) ->
 
 def test_upload_limit_is_configurable(monkeypatch: pytest.MonkeyPatch) -> None:
     seen: dict[str, Any] = {}
-    monkeypatch.setattr(app_server, "serve", lambda *a, **kw: seen.update(kw))
+    monkeypatch.setattr(app_main, "serve", lambda *a, **kw: seen.update(kw))
     assert main(["--max-upload-mb", "2.5"]) == 0
     assert seen["max_upload_mb"] == 2.5 and seen["host"] == "127.0.0.1"
     assert main([]) == 0
@@ -295,29 +269,34 @@ def test_scan_list_never_leaves_the_folder(hard_app: tuple[AppHandle, str], tree
 
 
 def test_failures_view_refuses_files_outside(hard_app: tuple[AppHandle, str], tree: Path) -> None:
+    from rbcdd.eval import EvalRecord, EvalReport, Truth
+
     handle, _ = hard_app
     app = handle.app
     show(handle, "a_office.pcd")
     before = app.shown
     outside = ["../outside/secret.pcd", str(tree / "outside" / "secret.pcd"), "link.pcd"]
-    outside.append("linked_dir/secret.pcd")
-    report = {
-        "wrong": [
-            {"file": f, "label": "closed", "predicted": False, "rule": 2}
-            for f in [*outside, "b_nodoor.pcd"]
-        ]
-    }
-    app._load_report(json.dumps(report).encode(), "eval.json", None)
-    assert app._report is not None and len(app._report.wrong) == 5
-    for w in app._report.wrong[:4]:
-        app._open_wrong(w)
+    outside += ["linked_dir/secret.pcd", "missing.pcd"]
+    records = [
+        EvalRecord(i, Path(f).stem, f, Truth("closed", True), predicted_closed=False)
+        for i, f in enumerate([*outside, "b_nodoor.pcd"])
+    ]
+    report = EvalReport(records=tuple(records), source={"kind": "files"})
+    app.failures.load_report(json.dumps(report.to_json()).encode(), "eval.json", None)
+    assert app.failures.report is not None and len(app.failures.report.wrong) == 6
+    bodies = set()
+    for w in app.failures.report.wrong[:5]:
+        app.failures.open_wrong(w)
         drain(handle)
         assert app.shown is before, w.file
-        assert app.notices[-1].title == "Refused", (w.file, app.notices[-1])
-        assert w.file in app.notices[-1].body
-    app._open_wrong(app._report.wrong[4])  # inside the folder: loads
+        note = app.notices[-1]
+        assert note.title == "Cannot open scan", (w.file, note)
+        assert str(tree) not in note.body, "no server path in what a client sees"
+        bodies.add(note.body.replace(Path(str(w.file)).name, "NAME"))
+    assert len(bodies) == 1, "the same words whether the file is missing or outside"
+    app.failures.open_wrong(app.failures.report.wrong[5])  # inside the folder: loads
     drain(handle)
-    assert app.shown is not None and app.shown.request.source.label.startswith("b_nodoor.pcd")
+    assert app.shown is not None and app.shown.request.source.label.startswith("b_nodoor")
 
 
 def test_upload_names_cannot_escape_the_uploads_folder(

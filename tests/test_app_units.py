@@ -17,7 +17,7 @@ import pytest
 import viser
 
 from app import panels
-from app.failures import ReportError, heatmap_figure, load_report_bytes, parse_report, resolve_file
+from app.failures import report_files, resolve_file, wrong_title
 from app.layers import (
     CLOUD_DEPS,
     DEFAULT_VISIBLE,
@@ -28,14 +28,16 @@ from app.layers import (
     plane_surfaces,
     rotation_wxyz,
 )
-from app.server import AppHandle, main, resolve_source, serve
+from app.main import AppHandle, main, resolve_source, serve
+from app.markup import md_text
 from app.sources import ASSETS_DIR, bundled_scans, default_scan, unique_labels
 from app.worker import Worker
-from rbcdd.errors import ScanError, StageError
+from rbcdd.errors import ReportError, ScanError, StageError
+from rbcdd.eval import DecidingRule, EvalRecord, EvalReport, Truth, heatmap_figure, read_report
+from rbcdd.io import load_scan
 from rbcdd.params import STAGE_PARAMS, Params, field_specs, parse_params_toml
 from rbcdd.pipeline import Cancelled, Pipeline, PipelineResult
 from rbcdd.rules import Check
-from rbcdd.scan import load_scan
 
 OFFICE = ASSETS_DIR / "real" / "office1.pcd"
 NO_DOOR = ASSETS_DIR / "real" / "capture0001.pcd"
@@ -201,13 +203,13 @@ def test_worker_wait_superseded_returns_when_a_newer_request_arrives() -> None:
     try:
         gen = worker.submit(1)
         assert worker.wait_idle(5)
-        t0 = time.monotonic()
         assert not worker.wait_superseded(gen, 0.05), "nothing newer was requested"
-        assert time.monotonic() - t0 >= 0.05
-        threading.Timer(0.05, worker.submit, args=(2,)).start()
-        t0 = time.monotonic()
-        assert worker.wait_superseded(gen, 10.0)
-        assert time.monotonic() - t0 < 5.0, "the wait did not end with the newer request"
+        got: list[bool] = []
+        waiter = threading.Thread(target=lambda: got.append(worker.wait_superseded(gen, 600)))
+        waiter.start()
+        worker.submit(2)
+        waiter.join(60)  # a guard against a hang, far below the wait's own timeout
+        assert got == [True], "the wait did not end with the newer request"
         assert worker.wait_idle(5)
     finally:
         worker.stop()
@@ -343,7 +345,7 @@ def test_slider_keys_script_is_queued_for_every_browser(viser_server: Any) -> No
 def test_verdict_markdown_has_a_rule_table_per_candidate(office_result: PipelineResult) -> None:
     d = office_result.decision
     md = panels.verdict_markdown(office_result)
-    assert d.reason in md
+    assert md_text(d.reason) in md
     shown = d.candidates[: panels.MAX_CANDIDATE_TABLES]
     assert md.count("| rule | value | threshold | result | margin |") == len(shown)
     for c in shown:
@@ -460,92 +462,88 @@ def test_layers_reuse_nodes_and_send_only_what_changed(
 # evaluation report
 
 
-def test_report_table2_as_nested_dict_in_percent() -> None:
-    r = parse_report(
-        {
-            "table2": {"0-30": {"1.5-2": 50, "2-2.5": 100}, "60-120": {"1.5-2": 90}},
-            "wrong": [
-                {"file": "a/closed_00001.pcd", "label": "closed", "predicted": False, "rule": 2}
-            ],
-        }
+def _record(
+    task_id: int,
+    name: str,
+    label: str,
+    predicted: bool,
+    file: str | None = None,
+    region: str = "60-120",
+    band: str = "2-2.5",
+) -> EvalRecord:
+    closed = label == "closed"
+    decided = None
+    if closed and not predicted:
+        decided = DecidingRule("missed", 1, 2, "between_walls", "no wall on the left")
+    elif predicted and not closed:
+        decided = DecidingRule("false_alarm", 2, None, "passed all rules", "0.90 m x 2.00 m")
+    return EvalRecord(
+        task_id,
+        name,
+        file,
+        Truth(label, closed, region=region, band=band),
+        predicted_closed=predicted,
+        decided_by=decided,
+        reason="test",
     )
-    assert r.regions == ("0-30", "60-120") and r.bands == ("1.5-2", "2-2.5")
-    assert r.rates[("0-30", "1.5-2")] == 0.5 and r.rates[("60-120", "1.5-2")] == 0.9
-    w = r.wrong[0]
-    assert w.name == "closed_00001.pcd" and w.predicted == "no closed door" and w.rule == "2"
-    assert w.title() == "closed_00001.pcd: closed → no closed door (rule 2)"
-    fig = heatmap_figure(r)
-    assert np.array(fig.data[0].z, dtype=float).shape == (2, 2)
 
 
-def test_report_cells_and_rows() -> None:
-    r = parse_report(
-        {
-            "cells": [
-                {"region": "30-60", "band": "2-2.5", "n": 4, "detected": 3},
-                {"region": "0-30", "band": "2-2.5", "rate": 0.25, "n": 8},
-            ],
-            "failures": [
-                {"sample": "closed_00012", "label": "closed", "predicted": "no closed door"}
-            ],
-        }
+def _report_bytes(*records: EvalRecord, source: dict[str, Any] | None = None) -> bytes:
+    report = EvalReport(records=records, source=source or {"kind": "files"})
+    return json.dumps(report.to_json()).encode()
+
+
+def test_a_report_is_read_in_the_format_eval_writes() -> None:
+    content = _report_bytes(
+        _record(0, "closed_00001", "closed", True),
+        _record(1, "closed_00128", "closed", False),
+        _record(2, "wall_00003", "wall", True, file="data/wall_00003.pcd", band="1.5-2"),
+        source={"kind": "protocol", "seed": 3, "heading_error_deg": 5.0, "noise": "kinect"},
     )
-    assert r.rates[("30-60", "2-2.5")] == 0.75 and r.counts[("0-30", "2-2.5")] == 8
-    assert r.regions == ("0-30", "30-60") and r.wrong[0].sample == "closed_00012"
-    rows = parse_report({"table2": [{"region": "0-30", "1.5-2": 0.4, "total": 0.4}]})
-    assert rows.rates == {("0-30", "1.5-2"): 0.4}
-
-
-def test_report_in_the_rbcdd_eval_format() -> None:
-    data = {
-        "format": "rbcdd-eval",
-        "source": {"kind": "protocol", "seed": 3, "heading_error_deg": 5.0, "noise": "kinect"},
-        "table2": [
-            {"region": "0-30", "band": "1.5-2", "n": 0, "hits": 0, "rate": None},
-            {"region": "60-120", "band": "2-2.5", "n": 4, "hits": 3, "rate": 0.75},
-        ],
-        "wrong": [
-            {
-                "task_id": 1,
-                "name": "closed_00128",
-                "file": None,
-                "label": "closed",
-                "outcome": "fn",
-                "decided_by": {"kind": "missed", "plane_id": 1, "rule": 1, "check": "parallel"},
-                "summary": "missed: rule 1 (parallel) of plane 1",
-            },
-            {
-                "task_id": 2,
-                "name": "wall_00003",
-                "file": "data/wall_00003.pcd",
-                "label": "wall",
-                "outcome": "fp",
-                "decided_by": {"kind": "false_alarm", "rule": None, "check": "passed all rules"},
-                "summary": "false alarm: plane 2 passed all rules",
-            },
-        ],
-    }
-    r = parse_report(data)
-    assert r.regions == ("0-30", "60-120") and r.bands == ("1.5-2", "2-2.5")
-    assert r.rates == {("60-120", "2-2.5"): 0.75} and r.counts[("0-30", "1.5-2")] == 0
-    assert r.detection_rate() == 0.75
+    r = read_report(content, "eval.json")
+    assert r.detection().n == 2 and r.detection().hits == 1
     missed, alarm = r.wrong
-    assert missed.sample == "closed_00128" and missed.file is None
-    assert missed.predicted == "no closed door" and missed.rule == "1 (parallel)"
-    assert alarm.file == "data/wall_00003.pcd" and alarm.predicted == "closed door"
-    assert alarm.rule == "" and alarm.reason.startswith("false alarm")
-    assert r.protocol["seed"] == 3
+    assert wrong_title(missed) == "closed_00128: closed → no closed door (rule 2, between_walls)"
+    assert wrong_title(alarm) == "wall_00003: wall → closed door"
+    assert alarm.file == "data/wall_00003.pcd" and r.source["seed"] == 3
     z = heatmap_figure(r).data[0].z
-    assert z[0][0] is None and z[1][1] == 0.75
+    assert z[2][1] == 0.5, "60-120 at 2-2.5 m: one of two found"
+    assert z[0][0] is None, "a cell without scans has no rate"
+    assert np.array(z, dtype=float).shape == (5, 4)
 
 
 @pytest.mark.parametrize(
-    "content",
-    [b"[1, 2]", b"{not json", b'{"something": "else"}', b"\xff\xfe"],
+    ("content", "why"),
+    [
+        (b"[1, 2]", "not an rbcdd evaluation report"),
+        (b"{not json", "not a JSON file"),
+        (b'{"table2": {"0-30": {"1.5-2": 0.9}}}', "not an rbcdd evaluation report"),
+        (b"\xff\xfe", "not a JSON file"),
+        (b'{"format": "rbcdd-eval/1"}', "no records"),
+        (b'{"format": "rbcdd-eval/1", "records": [{"name": 1}]}', "record 0 is malformed"),
+        (b'{"format": "rbcdd-eval/1", "records": [], "source": 3}', "must be objects"),
+    ],
 )
-def test_unreadable_reports_say_why(content: bytes) -> None:
-    with pytest.raises(ReportError):
-        load_report_bytes(content, "eval.json")
+def test_unreadable_reports_say_why(content: bytes, why: str) -> None:
+    with pytest.raises(ReportError, match=why) as info:
+        read_report(content, "eval.json")
+    assert str(info.value).startswith("eval.json: ")
+
+
+def test_a_report_serves_only_the_files_it_names(tmp_path: Path) -> None:
+    (tmp_path / "named.pcd").write_bytes(b"x")
+    (tmp_path / "named.json").write_text("{}")
+    (tmp_path / "other.pcd").write_bytes(b"x")
+    report = read_report(
+        _report_bytes(
+            _record(0, "named", "wall", True, file="somewhere/named.pcd"),
+            _record(1, "gone", "wall", True, file="gone.pcd"),
+            _record(2, "up", "wall", True, file="../outside.pcd"),
+        )
+    )
+    (tmp_path.parent / "outside.pcd").write_bytes(b"x")
+    root = tmp_path.resolve()
+    assert report_files(report, tmp_path) == (root / "named.pcd", root / "named.json")
 
 
 def test_resolve_file_looks_under_the_roots(tmp_path: Path) -> None:
@@ -568,7 +566,8 @@ def test_sources_and_labels(tmp_path: Path) -> None:
     scans, first, folder = resolve_source(str(OFFICE.parent))
     assert folder == OFFICE.parent and first.path in scans and len(scans) >= 2
     scans, first, folder = resolve_source(str(NO_DOOR))
-    assert first.path == NO_DOOR and folder is None and scans[0] == NO_DOOR
+    assert first.path == NO_DOOR and folder == NO_DOOR.parent and scans[0] == NO_DOOR
+    assert set(scans) == set(OFFICE.parent.glob("*.pcd")), "a file serves its own folder"
     with pytest.raises(ScanError, match="no such file"):
         resolve_source(str(tmp_path / "missing.pcd"))
     with pytest.raises(ScanError, match="no scan files"):
@@ -667,7 +666,7 @@ def test_a_scene_superseded_within_the_grace_waits_and_is_drawn_if_the_newer_run
     _drain(running_app)
     shown = app.shown
     assert shown is not None and shown.request.params.rules.width_tol_m == 0.3
-    assert "rules.width_tol_m = 0.3" in app.headline.content
+    assert md_text("rules.width_tol_m = 0.3") in app.headline.content
     assert committed == [], "the scene of a superseded result was drawn"
     assert app._scene_behind is not None and app._scene_behind[0] is shown
     monkeypatch.undo()
@@ -716,28 +715,25 @@ def test_snapshots(running_app: AppHandle) -> None:
 
 def test_failures_view_loads_a_wrong_verdict(running_app: AppHandle, tmp_path: Path) -> None:
     app = running_app.app
-    report = {
-        "table2": {"60-120": {"1.5-2": 1.0, "2-2.5": 0.5}},
-        "wrong": [{"file": str(NO_DOOR.name), "label": "closed", "predicted": False, "rule": 2}],
-    }
-    app._load_report(json.dumps(report).encode(), "eval.json", NO_DOOR.parent)
-    assert app._plotly is not None and len(app._wrong_buttons) == 1
-    assert "1 wrong verdicts" in app.report_md.content
-    app._open_wrong(app._report.wrong[0])  # type: ignore[union-attr]
+    content = _report_bytes(
+        _record(0, NO_DOOR.stem, "closed", False, file=NO_DOOR.name),
+        _record(1, "closed_00002", "closed", True),
+    )
+    app.failures.load_report(content, "eval.json", NO_DOOR.parent)
+    assert app.failures.plotly is not None and len(app.failures.buttons) == 1
+    assert "1 wrong verdicts" in app.failures.summary_md.content
+    app.failures.open_wrong(app.failures.report.wrong[0])  # type: ignore[union-attr]
     _drain(running_app)
     assert app.shown is not None and app.shown.request.source.path == NO_DOOR
-    app._load_report(b"{}", "empty.json", None)
+    app.failures.load_report(b"{}", "empty.json", None)
     assert app.notices[-1].title == "Cannot read evaluation report"
     app.load_source(app._sources["office1.pcd"])
     _drain(running_app)
 
 
 def test_scenario_simulates_a_scan() -> None:
-    from app.scenario import Scenario, scenario_scan, simulator
+    from app.scenario import Scenario, scenario_scan
 
-    synth, why = simulator()
-    if synth is None:
-        pytest.skip(f"simulator not available: {why}")
     scan = scenario_scan(Scenario("closed", 2.0, 90.0, 3.0, "kinect", 1))
     assert scan.points.shape == (480, 640, 3) and scan.heading_source == "sidecar"
     side = scan.sidecar
@@ -746,25 +742,20 @@ def test_scenario_simulates_a_scan() -> None:
 
 
 def test_scenario_tab_and_protocol_samples_load_in_the_app(running_app: AppHandle) -> None:
-    from app.scenario import simulator
-
-    if simulator()[0] is None:
-        pytest.skip("simulator not available")
     app = running_app.app
-    panels.set_value(app.sc_state, "wall")
-    panels.set_value(app.sc_heading, 2.0)
-    app._simulate()
+    panels.set_value(app.scenario.state, "wall")
+    panels.set_value(app.scenario.heading_error, 2.0)
+    app.scenario.simulate()
     _drain(running_app)
     shown = app.shown
     assert shown is not None and shown.request.source.label.startswith("sim wall 2.0 m 90°")
     assert shown.result.scan.sidecar["label"] == "wall"
     assert shown.request.source.label in app.scan_pick.options, "a shown simulation joins the list"
-    report = {
-        "source": {"kind": "protocol", "seed": 0},
-        "wrong": [{"name": "closed_00128", "label": "closed", "outcome": "fn"}],
-    }
-    app._load_report(json.dumps(report).encode(), "eval.json", None)
-    app._open_wrong(app._report.wrong[0])  # type: ignore[union-attr]
+    content = _report_bytes(
+        _record(0, "closed_00128", "closed", False), source={"kind": "protocol", "seed": 0}
+    )
+    app.failures.load_report(content, "eval.json", None)
+    app.failures.open_wrong(app.failures.report.wrong[0])  # type: ignore[union-attr]
     _drain(running_app)
     assert app.shown is not None and app.shown.result.scan.sidecar["name"] == "closed_00128"
     app.load_source(app._sources["office1.pcd"])

@@ -1,4 +1,5 @@
-"""``rbcdd detect`` on the whole bad-input corpus (tests/bad_inputs.py) plus a good scan, at once.
+"""``rbcdd detect`` on the whole bad-input corpus (benchmarks/bad_inputs.py) plus a good scan,
+at once.
 
 Every bad file gives one line on stderr naming it and its problem, the odd-but-valid ones and the
 good scan give their JSON report, nothing prints a traceback, the exit status is 2, and the run
@@ -13,10 +14,11 @@ import sys
 from pathlib import Path
 
 import pytest
-from bad_inputs import HUGE_POINTS, Case, make_corpus, pcd_header
 
+from benchmarks.bad_inputs import HUGE_POINTS, Case, make_corpus, pcd_header
 from rbcdd.errors import ScanError
-from rbcdd.scan import MAX_WORKING_POINTS, load_scan
+from rbcdd.io import load_scan
+from rbcdd.io.arrays import MAX_WORKING_POINTS
 
 ROOT = Path(__file__).resolve().parents[1]
 GOOD = ROOT / "assets" / "real" / "office1.pcd"
@@ -114,9 +116,9 @@ def test_detect_on_the_whole_corpus_with_twenty_million_points(tmp_path: Path) -
 
 
 def test_script_makes_the_corpus(tmp_path: Path) -> None:
-    script = Path(__file__).with_name("bad_inputs.py")
     proc = subprocess.run(
-        [sys.executable, str(script), str(tmp_path / "corpus")],
+        [sys.executable, "-m", "benchmarks.bad_inputs", str(tmp_path / "corpus")],
+        cwd=Path(__file__).resolve().parents[1],
         capture_output=True,
         text=True,
         timeout=60,
@@ -127,3 +129,29 @@ def test_script_makes_the_corpus(tmp_path: Path) -> None:
     assert listed == [c.name for c in cases]
     for case in cases:
         assert (tmp_path / "corpus" / case.name).is_file()
+
+
+def test_the_decompression_bomb_is_refused_in_bounded_memory(tmp_path: Path) -> None:
+    """The 17 MB PCD that inflates to 1.52 GB: one line naming it, exit 2, and the process
+    never holds anything near that (its peak resident memory stays under 1 GB)."""
+    from benchmarks.bad_inputs import write_decompression_bomb
+
+    bomb = write_decompression_bomb(tmp_path / "bomb.pcd")
+    probe = (
+        "import resource, subprocess, sys\n"
+        "p = subprocess.run(sys.argv[1:], capture_output=True, text=True)\n"
+        "peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss\n"
+        "print(p.returncode, peak_kb)\n"
+        "sys.stderr.write(p.stderr)\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", probe, str(RBCDD), "detect", str(bomb)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    code, peak_kb = (int(v) for v in proc.stdout.split())
+    assert code == 2
+    assert proc.stderr.count("\n") == 1 and "need 1450 MiB to decode" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert peak_kb < 1024 * 1024, f"peak resident memory {peak_kb / 1024:.0f} MB"

@@ -17,7 +17,8 @@ from typing import Any
 
 import pytest
 
-from rbcdd.cli import expand_paths, main
+from rbcdd.cli import main
+from rbcdd.cli.detect import expand_paths
 from rbcdd.params import Params
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,7 +70,7 @@ def by_name(folder_run: tuple[int, str, str]) -> dict[str, dict[str, Any]]:
 
 
 # --------------------------------------------------------------------------------------------
-# the known answers, and the JSON of CONVENTIONS.md
+# the known answers, and the JSON of docs/conventions.md
 
 
 def test_folder_run_succeeds_with_one_line_per_scan(folder_run: tuple[int, str, str]) -> None:

@@ -23,11 +23,11 @@ from rbcdd.extents import (
     min_area_rect,
     plane_frame,
 )
+from rbcdd.io import make_scan
 from rbcdd.normals import NormalsResult
 from rbcdd.params import Params
 from rbcdd.pipeline import detect
 from rbcdd.planes import Plane
-from rbcdd.scan import make_scan
 
 
 def _rect_points(

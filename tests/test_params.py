@@ -434,3 +434,25 @@ def test_any_valid_combination_round_trips_through_toml(p: Params) -> None:
     back = parse_params_toml(text)
     assert back == p
     assert back.to_toml() == text  # and the text is stable
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("[rules]\nwidth_tol_m = " + "[" * 100_000 + "]" * 100_000, "nested too deeply"),
+        ("[rules]\nmin_door_points = " + "9" * 5000, "holds a number too long to read"),
+        ("# " + "x" * (2**20 + 10), "characters; a parameter file is at most 1024 kB"),
+        ("[rules]\nmin_door_points = " + "9" * 200, "got a huge number"),
+    ],
+)
+def test_hostile_parameter_text_is_refused_with_the_reason(text: str, message: str) -> None:
+    with pytest.raises(ParamError, match=f"^hostile.toml: .*{message}"):
+        parse_params_toml(text, "hostile.toml")
+
+
+def test_a_huge_parameter_file_is_refused_before_it_is_read(tmp_path: Path) -> None:
+    path = tmp_path / "huge.toml"
+    with path.open("wb") as fh:
+        fh.truncate(300 * 2**20)
+    with pytest.raises(ParamError, match="314572800 bytes; a parameter file is at most"):
+        load_params(path)

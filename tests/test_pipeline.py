@@ -13,9 +13,9 @@ from scenes import heading_towards, render, robot_at, wall_with_door
 
 from rbcdd import pipeline
 from rbcdd.errors import StageError
+from rbcdd.io import make_scan
 from rbcdd.params import Params
 from rbcdd.pipeline import STAGES, Cancelled, Pipeline, detect, to_json
-from rbcdd.scan import make_scan
 
 
 @pytest.fixture(scope="module")

@@ -10,10 +10,10 @@ import pytest
 from scenes import Rect, heading_towards, render, robot_at, wall_with_door
 
 from rbcdd.extents import Extent
+from rbcdd.io import make_scan
 from rbcdd.params import Params
 from rbcdd.pipeline import PipelineResult, detect
 from rbcdd.rules import Candidate, Decision
-from rbcdd.scan import make_scan
 
 
 def _run(
@@ -158,7 +158,8 @@ def _far_wall_unsegmented(res: PipelineResult, robot_y: float) -> PipelineResult
 def test_the_wall_beyond_the_door_supports_it_in_one_plane_when_unsegmented(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    from rbcdd import rules
+    from rbcdd.rules import compose as rules_compose
+    from rbcdd.rules import support as rules_support
 
     xy = robot_at(3.0, 20.0)
     base = _run(distance=3.0, angle=20.0, recess=0.15)
@@ -170,11 +171,11 @@ def test_the_wall_beyond_the_door_supports_it_in_one_plane_when_unsegmented(
     assert door.wall_left == door.wall_right
     # without those returns (and without the far jamb's reveal, whose returns are still there
     # and would bear that side on their own) the far side has no support: the scan is missed
-    monkeypatch.setattr(rules, "wall_extensions", lambda free, walls: {})
+    monkeypatch.setattr(rules_compose, "wall_extensions", lambda free, walls: {})
     by_reveal = _far_wall_unsegmented(base, xy[1]).decision
     assert by_reveal.closed_door
     assert "the jamb's reveal" in by_reveal.doors[0].checks[1].detail
-    monkeypatch.setattr(rules, "_reveal_in", lambda zone, e, sign, params: None)
+    monkeypatch.setattr(rules_support, "_reveal_in", lambda zone, e, sign, params: None)
     missed = _far_wall_unsegmented(base, xy[1]).decision
     assert not missed.closed_door
     assert "between_walls" in missed.reason
@@ -212,7 +213,7 @@ def test_a_recess_above_a_sill_seen_from_below_is_not_a_door() -> None:
 def test_the_floor_height_is_taken_under_the_door_not_under_the_sensor() -> None:
     from rbcdd.extents import Extent
     from rbcdd.planes import Plane
-    from rbcdd.rules import _floor_under
+    from rbcdd.rules.geometry import _floor_under
 
     # a floor fitted 5 degrees off level, 1 m below the sensor at the origin
     a = math.radians(5.0)
@@ -240,7 +241,7 @@ def _grazing_door() -> PipelineResult:
 def test_a_leaf_mostly_hidden_by_the_jamb_is_asked_only_for_what_can_be_seen(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    from rbcdd import rules
+    from rbcdd.rules import checks as rules_checks
 
     d = _grazing_door().decision
     assert d.closed_door, d.reason
@@ -250,7 +251,7 @@ def test_a_leaf_mostly_hidden_by_the_jamb_is_asked_only_for_what_can_be_seen(
     assert "clipped" in width.detail
     # an occluder that is not the wall's edge (here: none is taken to be) hides nothing that
     # must be excused, and the same strip is too little to size a door
-    monkeypatch.setattr(rules, "_is_wall_face", lambda occ, recess, params: False)
+    monkeypatch.setattr(rules_checks, "_is_wall_face", lambda occ, recess, params: False)
     missed = _grazing_door().decision
     assert not missed.closed_door
     assert "less than 0.35 m seen" in missed.reason
@@ -290,7 +291,8 @@ def test_a_strip_cut_on_both_sides_is_not_excused_what_a_jamb_hides() -> None:
 
 
 def test_the_seen_share_excuses_what_must_be_hidden_down_to_a_floor() -> None:
-    from rbcdd.rules import _MIN_SEEN_M, _interval_check
+    from rbcdd.rules.checks import _interval_check
+    from rbcdd.rules.geometry import _MIN_SEEN_M
 
     # band 0.7-1.1 m; half of 0.7 m must be seen, less what a jamb must hide
     assert not _interval_check(4, "width", 0.3, 0.9, 0.9, 0.2, 0.5).passed
@@ -302,7 +304,7 @@ def test_the_seen_share_excuses_what_must_be_hidden_down_to_a_floor() -> None:
 
 
 def test_only_an_occluder_at_the_wall_faces_depth_is_the_walls_edge() -> None:
-    from rbcdd.rules import _is_wall_face
+    from rbcdd.rules.geometry import _is_wall_face
 
     p = Params().rules
     assert _is_wall_face(0.15, 0.15, p)
@@ -449,11 +451,11 @@ def test_no_reveal_is_looked_for_beyond_an_edge_the_image_border_cuts(
 ) -> None:
     import dataclasses
 
-    from rbcdd import rules
+    from rbcdd.rules import compose as rules_compose
 
     xy = robot_at(3.0, 20.0)
     base = _run(distance=3.0, angle=20.0, recess=0.15)
-    monkeypatch.setattr(rules, "wall_extensions", lambda free, walls: {})
+    monkeypatch.setattr(rules_compose, "wall_extensions", lambda free, walls: {})
     res = _far_wall_unsegmented(base, xy[1])
     door = res.decision.doors[0]
     detail = door.checks[1].detail

@@ -21,6 +21,7 @@ from rbcdd.synth import (
     SensorPose,
     Surface,
 )
+from rbcdd.synth import protocol as synth_protocol
 
 EXACT = NoiseModel(kind="none")
 CAM = Camera()
@@ -406,7 +407,7 @@ def test_heading_keeps_the_door_in_view(all_samples: list[synth.Sample]) -> None
         spec, pose = sample.scene, sample.pose
         centre = spec.target_center_world()
         fits = synth.heading_range_deg(np.array([pose.x, pose.y]), spec, CAM)[2]
-        edges = synth._target_edges(spec) if fits else np.zeros((0, 2))
+        edges = synth_protocol._target_edges(spec) if fits else np.zeros((0, 2))
         pts = np.vstack([np.column_stack([edges, np.full(len(edges), centre[2])]), centre])
         body = pose.world_to_body(pts)
         assert (body[:, 0] > 0).all(), sample.name
@@ -445,7 +446,9 @@ def test_protocol_variation_stays_in_its_ranges(all_samples: list[synth.Sample])
             assert not (-f.depth_m <= s.pose.x <= 0 and f.y_min_m <= s.pose.y <= f.y_max_m)
             box = ((-f.depth_m, f.y_min_m, 0.0), (0.0, f.y_max_m, f.height_m))
             sight = (s.pose.position, s.scene.target_center_world())
-            assert not synth._segment_meets_box(*sight, *box)  # the target's centre stays in sight
+            assert not synth_protocol._segment_meets_box(
+                *sight, *box
+            )  # the target's centre stays in sight
         lo, hi = s.scene.wall_y_range_m  # the sensor stands in the room, between its end walls
         assert lo + 0.3 < s.pose.y < hi - 0.3
 
@@ -460,7 +463,7 @@ def test_heading_error_only_changes_the_reported_heading() -> None:
 
 
 def test_write_protocol_round_trips(tmp_path: pytest.TempPathFactory) -> None:
-    from rbcdd.scan import load_scan
+    from rbcdd.io import load_scan
 
     samples = synth.protocol_samples(states=("closed", "wall"), per_state=1)
     calls: list[tuple[int, int]] = []

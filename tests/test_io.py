@@ -9,26 +9,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bad_inputs import pcd_header as header
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from pypcd4 import Encoding, PointCloud
 
-from rbcdd import scan as scan_mod
+import rbcdd.io.arrays as arrays_mod
+from benchmarks.bad_inputs import pcd_header as header
 from rbcdd.errors import ScanError
-from rbcdd.scan import (
-    MAX_ABS_COORD_M,
-    MAX_POINTS,
-    MIN_VALID_POINTS,
-    Scan,
-    body_to_frame,
-    body_to_optical,
-    load_scan,
-    make_scan,
-    optical_to_body,
-    write_scan,
-)
+from rbcdd.io import load_scan, make_scan, write_scan
+from rbcdd.io.arrays import MAX_ABS_COORD_M, MIN_VALID_POINTS
+from rbcdd.io.limits import MAX_POINTS
+from rbcdd.scan import Scan, body_to_frame, body_to_optical, optical_to_body
 
 ROOT = Path(__file__).resolve().parents[1]
 REAL = ROOT / "assets" / "real"
@@ -128,7 +120,7 @@ def write_ascii_pcd(
 
 
 def expected_body(xyz_optical: np.ndarray) -> np.ndarray:
-    """The conversion of CONVENTIONS.md written out: x_b = z_o, y_b = -x_o, z_b = -y_o."""
+    """The conversion of docs/conventions.md written out: x_b = z_o, y_b = -x_o, z_b = -y_o."""
     x, y, z = xyz_optical[..., 0], xyz_optical[..., 1], xyz_optical[..., 2]
     return np.stack([z, -x, -y], axis=-1)
 
@@ -765,7 +757,7 @@ def test_unorganized_drops_no_returns_keeping_colours_aligned() -> None:
 def test_large_unorganized_cloud_is_subsampled_deterministically(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    monkeypatch.setattr(scan_mod, "MAX_WORKING_POINTS", 1000)
+    monkeypatch.setattr(arrays_mod, "MAX_WORKING_POINTS", 1000)
     pts = cloud(5000)
     index = np.arange(5000)
     rgb = np.stack([index % 256, index // 256, np.zeros(5000)], axis=1).astype(np.uint8)
@@ -786,7 +778,7 @@ def test_large_unorganized_cloud_is_subsampled_deterministically(
 
 def test_working_limit_bounds_an_unorganized_cloud() -> None:
     # one frame of the method's camera: the kNN path must not see more than an organized scan
-    assert scan_mod.MAX_WORKING_POINTS <= 640 * 480 < MAX_POINTS
+    assert arrays_mod.MAX_WORKING_POINTS <= 640 * 480 < MAX_POINTS
 
 
 # --------------------------------------------------------------------------------------------

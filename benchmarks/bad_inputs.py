@@ -5,14 +5,15 @@
 JSON report, with ``note`` among its notes when given). The files are made here, in code, so the
 corpus is reviewable and reproducible; nothing binary is checked in.
 
-Reuse it from another test (pytest puts ``tests/`` on the path)::
+The tests (``tests/test_bad_inputs.py``, ``tests/test_app_hardening.py``) and the reliability
+report (``python -m benchmarks.reliability``) use it::
 
-    from bad_inputs import make_corpus
+    from benchmarks.bad_inputs import make_corpus
 
     for case in make_corpus(tmp_path):
         upload(case.path(tmp_path)) ...
 
-or make it by hand: ``python tests/bad_inputs.py OUT_DIR [--slow]``.
+or make it by hand: ``python -m benchmarks.bad_inputs OUT_DIR [--slow]``.
 """
 
 from __future__ import annotations
@@ -20,15 +21,18 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from rbcdd.scan import MAX_POINTS, MAX_WORKING_POINTS
+from rbcdd.io.arrays import MAX_WORKING_POINTS
+from rbcdd.io.limits import MAX_POINTS
 
 HUGE_POINTS = 20_000_000
-"""Points in the slow case: as many as a file may declare (``rbcdd.scan.MAX_POINTS``)."""
+"""Points in the slow case: as many as a file may declare (``rbcdd.io.limits.MAX_POINTS``)."""
 
 
 @dataclass(frozen=True)
@@ -88,7 +92,7 @@ def pcd_header(
     ).encode("ascii")
 
 
-def write_binary_pcd(path: Path, xyz: np.ndarray, **header: object) -> Path:
+def write_binary_pcd(path: Path, xyz: ArrayLike, **header: object) -> Path:
     """``xyz`` (N, 3) as a float32 binary PCD, written directly (no copy of the whole file)."""
     pts = np.ascontiguousarray(xyz, dtype="<f4").reshape(-1, 3)
     with path.open("wb") as fh:
@@ -135,6 +139,53 @@ def write_huge_pcd(path: Path, n: int = HUGE_POINTS, chunk: int = 1_000_000) -> 
     return path
 
 
+BOMB_POINTS = 20_000_000
+BOMB_PAD_COUNT = 16
+"""The decompression bomb: 20 million points of x, y, z and a padding field of 16 floats
+(76 bytes a point, 1.52 GB decoded) in a 17 MB binary_compressed PCD."""
+
+
+def lzf_zeros(n: int) -> bytes:
+    """An LZF stream that decompresses to ``n`` (at least 1) zero bytes: one literal zero, then
+    back-references copying the byte before, 264 bytes for every three."""
+    if n <= 32:  # one literal run
+        return bytes([n - 1]) + bytes(n)
+    k, rest = divmod(n - 1, 264)
+    pieces = [rest] if rest >= 3 else []
+    if rest in (1, 2):  # a copy is at least 3 bytes: split the last full one in two
+        k -= 1
+        pieces = [132, rest + 132]
+    stream = b"\x00\x00" + b"\xe0\xff\x00" * k
+    for piece in pieces:
+        code = piece - 2
+        stream += bytes([0xE0, code - 7, 0]) if code >= 7 else bytes([code << 5, 0])
+    return stream
+
+
+def write_decompression_bomb(path: Path) -> Path:
+    """Write the decompression bomb (:data:`BOMB_POINTS`) as a valid binary_compressed PCD.
+
+    The LZF stream is written directly: one literal zero, then back-references that copy the
+    previous byte 264 at a time (three bytes each), so the file is 17 MB while its data inflate
+    to 1.52 GB of zeros; nothing of that size is ever held to make it.
+    """
+    need = BOMB_POINTS * (12 + 4 * BOMB_PAD_COUNT)
+    stream = lzf_zeros(need)
+    header = pcd_header(
+        BOMB_POINTS,
+        fields="x y z pad",
+        size="4 4 4 4",
+        type_="F F F F",
+        count=f"1 1 1 {BOMB_PAD_COUNT}",
+        data="binary_compressed",
+    )
+    with path.open("wb") as fh:
+        fh.write(header)
+        fh.write(np.array([len(stream), need], dtype="<u4").tobytes())
+        fh.write(stream)
+    return path
+
+
 def write_ply_mesh(path: Path) -> Path:
     """An ASCII PLY of a 10 x 10 vertex grid and its 162 triangles: a mesh, not a scan."""
     u, v = np.meshgrid(np.linspace(-1, 1, 10), np.linspace(0, 2, 10))
@@ -165,23 +216,8 @@ def write_ply_mesh(path: Path) -> Path:
 # the corpus
 
 
-def make_corpus(folder: str | Path, *, include_slow: bool = False) -> list[Case]:
-    """Write the bad-input corpus into ``folder`` (created if needed); return its cases.
-
-    Parameters
-    ----------
-    folder : where to write; existing files of the same names are overwritten.
-    include_slow : also write the 20-million-point cloud (240 MB, tens of seconds to detect).
-    """
-    out = Path(folder)
-    out.mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng(7)
-    wall = wall_points(2000, rng)
-    cases: list[Case] = []
-
-    def add(case: Case) -> None:
-        cases.append(case)
-
+def _pcd_structure_cases(out: Path, wall: np.ndarray, add: Callable[[Case], None]) -> None:
+    """PCD files whose structure is broken: empty, truncated, inconsistent headers."""
     (out / "empty.pcd").write_bytes(b"")
     add(Case("empty.pcd", "error", "file is empty", what="a zero-byte file"))
 
@@ -223,6 +259,9 @@ def make_corpus(folder: str | Path, *, include_slow: bool = False) -> list[Case]
     (out / "no_z.pcd").write_bytes(pcd_header(2000, fields="x y intensity") + body)
     add(Case("no_z.pcd", "error", "PCD has no z field", what="FIELDS x y intensity"))
 
+
+def _point_value_cases(out: Path, wall: np.ndarray, add: Callable[[Case], None]) -> None:
+    """Readable files whose points no sensor gives: NaN, one point, millimetres, huge values."""
     write_binary_pcd(out / "all_nan.pcd", np.full((2000, 3), np.nan))
     add(Case("all_nan.pcd", "error", "no valid points", what="every point NaN"))
 
@@ -275,6 +314,9 @@ def make_corpus(folder: str | Path, *, include_slow: bool = False) -> list[Case]
         )
     )
 
+
+def _other_file_cases(out: Path, wall: np.ndarray, add: Callable[[Case], None]) -> None:
+    """Meshes, noise, text, NPZ of the wrong layout, a bad sidecar."""
     write_ply_mesh(out / "mesh.ply")
     add(Case("mesh.ply", "error", "PLY is a mesh (162 faces)", what="triangles, not a cloud"))
 
@@ -305,9 +347,26 @@ def make_corpus(folder: str | Path, *, include_slow: bool = False) -> list[Case]
         )
     )
 
+
+def make_corpus(folder: str | Path, *, include_slow: bool = False) -> list[Case]:
+    """Write the bad-input corpus into ``folder`` (created if needed); return its cases.
+
+    Parameters
+    ----------
+    folder : where to write; existing files of the same names are overwritten.
+    include_slow : also write the 20-million-point cloud (240 MB, tens of seconds to detect).
+    """
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(7)
+    wall = wall_points(2000, rng)
+    cases: list[Case] = []
+
+    for group in (_pcd_structure_cases, _point_value_cases, _other_file_cases):
+        group(out, wall, cases.append)
     if include_slow:
         write_huge_pcd(out / "twenty_million.pcd")
-        add(
+        cases.append(
             Case(
                 "twenty_million.pcd",
                 "verdict",

@@ -1,4 +1,4 @@
-"""Tests of rbcdd.evaluate: metrics on hand-labelled records, scoring of one run, executors.
+"""Tests of rbcdd.eval: metrics on hand-labelled records, scoring of one run, executors.
 
 The metric tests build :class:`EvalRecord` objects by hand, so every expected number below is
 worked out in the test itself. The scoring tests build a pipeline result by hand (real
@@ -21,12 +21,11 @@ from typing import Any
 import numpy as np
 import pytest
 
-from rbcdd import evaluate as ev
-from rbcdd.errors import ParamError, RbcddError, ScanError
-from rbcdd.evaluate import (
-    BANDS,
+import rbcdd.eval as ev
+import rbcdd.eval.executors as executors
+from rbcdd.errors import ParamError, RbcddError, ReportError, ScanError
+from rbcdd.eval import (
     NEGATIVE_STATES,
-    REGIONS,
     Cell,
     DecidingRule,
     EvalRecord,
@@ -36,9 +35,10 @@ from rbcdd.evaluate import (
     SweepResult,
     Truth,
 )
+from rbcdd.io import make_scan
 from rbcdd.params import Params
+from rbcdd.regions import BANDS, REGIONS
 from rbcdd.rules import Candidate, Check
-from rbcdd.scan import make_scan
 
 REAL = Path(__file__).resolve().parents[1] / "assets" / "real"
 
@@ -168,7 +168,8 @@ def test_empty_report_has_no_rates() -> None:
 def test_json_keys_and_round_trip(labelled: EvalReport) -> None:
     data = json.loads(json.dumps(labelled.to_json(), allow_nan=False))
     assert list(data) == [
-        "format", "source", "executor", "wall_time_s", "scans_per_s", "params", "counts",
+        "format", "partial", "scans_planned", "source", "executor", "wall_time_s", "scans_per_s",
+        "params", "counts",
         "accuracy", "precision", "recall", "detection", "table2", "detection_by_leaf_seen",
         "table2_leaf_seen", "false_positive",
         "false_positive_rates", "center_error_m", "size_error_m", "timings_ms", "wrong",
@@ -231,9 +232,9 @@ def test_detection_by_how_much_leaf_came_back() -> None:
 
 
 def test_from_json_refuses_other_data() -> None:
-    with pytest.raises(ParamError, match="not an rbcdd evaluation report"):
+    with pytest.raises(ReportError, match="not an rbcdd evaluation report"):
         EvalReport.from_json({"format": "something else"})
-    with pytest.raises(ParamError, match="no records"):
+    with pytest.raises(ReportError, match="no records"):
         EvalReport.from_json(EvalReport(()).to_json(include_records=False))
 
 
@@ -293,16 +294,6 @@ def test_truth_from_sidecar_derives_cells() -> None:
 def test_truth_from_sidecar_refuses(side: dict[str, Any], message: str) -> None:
     with pytest.raises(ScanError, match=message):
         ev.truth_from_sidecar(side)
-
-
-def test_region_and_band_edges() -> None:
-    assert [ev.region_of(a) for a in (0, 29.99, 30, 60, 119.9, 120, 150, 180)] == [
-        "0-30", "0-30", "30-60", "60-120", "60-120", "120-150", "150-180", "150-180",
-    ]  # fmt: skip
-    assert [ev.band_of(d) for d in (1.5, 1.99, 2.0, 2.5, 3.0, 3.5)] == [
-        "1.5-2", "1.5-2", "2-2.5", "2.5-3", "3-3.5", "3-3.5",
-    ]  # fmt: skip
-    assert ev.band_of(1.4) is None and ev.band_of(None) is None and ev.region_of(-5.0) is None
 
 
 # --------------------------------------------------------------------------------------------
@@ -678,7 +669,7 @@ def test_a_dead_worker_process_is_a_clear_error() -> None:
 
 def test_dask_unreachable_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
     pytest.importorskip("distributed")
-    monkeypatch.setattr(ev, "DASK_CONNECT_TIMEOUT_S", 0.5)
+    monkeypatch.setattr(executors, "DASK_CONNECT_TIMEOUT_S", 0.5)
     with pytest.raises(
         RbcddError, match=re.escape("cannot connect to the Dask scheduler at tcp://127.0.0.1:9")
     ):
@@ -739,7 +730,7 @@ def test_stage_failure_is_a_failed_record(monkeypatch: pytest.MonkeyPatch) -> No
     monkeypatch.setattr(rbcdd.pipeline, "_run_stage", broken)
     task = EvalTask(0, path=str(REAL / "capture0005.pcd"))
     monkeypatch.setattr(
-        ev,
+        executors,
         "_load",
         lambda t: make_scan(
             np.random.default_rng(0).uniform(1, 3, (200, 3)), sidecar={"label": "none"}
@@ -755,7 +746,7 @@ def test_simulator_failure_is_a_failed_record(monkeypatch: pytest.MonkeyPatch) -
     def broken(task: EvalTask) -> Any:
         raise RuntimeError("no such mesh")
 
-    monkeypatch.setattr(ev, "_load", broken)
+    monkeypatch.setattr(executors, "_load", broken)
     recs = ev.run_task(EvalTask(4, path="x.pcd"), [Params(), Params()])
     assert [r.error for r in recs] == ["RuntimeError: no such mesh"] * 2
     assert recs[0].task_id == 4 and recs[0].name == "x"

@@ -1,4 +1,4 @@
-"""Tests of :mod:`rbcdd.organize`: an unorganized camera cloud back on its grid, and refusals."""
+"""Tests of :mod:`rbcdd.io.organize`: an unorganized camera cloud back on its grid, and refusals."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scenes import heading_towards, render, robot_at, wall_with_door
 
-from rbcdd.organize import Organized, organize
+from rbcdd.io import load_scan, make_scan, write_scan
+from rbcdd.io.organize import Organized, organize
 from rbcdd.pipeline import detect
-from rbcdd.scan import load_scan, make_scan, write_scan
 
 
 def pinhole(

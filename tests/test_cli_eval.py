@@ -16,9 +16,10 @@ from typing import Any
 
 import pytest
 
-from rbcdd import evaluate as ev
+import rbcdd.eval as ev
+import rbcdd.eval.executors as executors
 from rbcdd.cli import main
-from rbcdd.cli_more import ProgressBar
+from rbcdd.cli.progress import ProgressBar
 
 
 def _one_line_error(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
@@ -70,7 +71,8 @@ def test_eval_folder_prints_tables_and_writes_json_and_plot(
     assert captured.err.splitlines()[-1].startswith("eval: 3/3 (100%)")
     data = json.loads(out.read_text())
     assert list(data) == [
-        "format", "source", "executor", "wall_time_s", "scans_per_s", "params", "counts",
+        "format", "partial", "scans_planned", "source", "executor", "wall_time_s", "scans_per_s",
+        "params", "counts",
         "accuracy", "precision", "recall", "detection", "table2", "detection_by_leaf_seen",
         "table2_leaf_seen", "false_positive", "false_positive_rates", "center_error_m",
         "size_error_m", "timings_ms", "wrong", "failed", "records",
@@ -264,7 +266,7 @@ def test_eval_dask_unreachable(
     protocol_dir: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     pytest.importorskip("distributed")
-    monkeypatch.setattr(ev, "DASK_CONNECT_TIMEOUT_S", 0.5)
+    monkeypatch.setattr(executors, "DASK_CONNECT_TIMEOUT_S", 0.5)
     line = _one_line_error(capsys, ["eval", str(protocol_dir), "--dask", "tcp://127.0.0.1:9"])
     assert "cannot connect to the Dask scheduler at tcp://127.0.0.1:9" in line
 
@@ -288,9 +290,9 @@ def test_app_hands_over_to_the_server(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     seen: list[list[str]] = []
-    fake = types.ModuleType("app.server")
+    fake = types.ModuleType("app.main")
     fake.main = lambda argv: seen.append(argv) or 0  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "app.server", fake)
+    monkeypatch.setitem(sys.modules, "app.main", fake)
     assert main(["app", "scan.pcd", "--port", "9000"]) == 0
     assert main(["app", "--host", "0.0.0.0", "--eval", "r.json", "--max-upload-mb", "8"]) == 0
     assert main(["app", "--port", "0"]) == 0  # the server picks a free port
@@ -306,7 +308,7 @@ def test_app_hands_over_to_the_server(
 def test_app_missing_is_a_clear_error(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    monkeypatch.setitem(sys.modules, "app.server", None)
+    monkeypatch.setitem(sys.modules, "app.main", None)
     assert "the browser app is not available" in _one_line_error(capsys, ["app"])
 
 
@@ -376,3 +378,48 @@ def test_generate_dry_run_prints_table1_and_writes_nothing(
     assert "Would write 1427 scans" in text and "1407 closed" in text and "5 niche" in text
     assert "Total       245     309     387     466   1407" in text
     assert not out.exists()
+
+
+@pytest.mark.parametrize("command", ["detect", "eval"])
+def test_a_deeply_nested_params_file_is_one_line_and_status_2(
+    command: str, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    deep = tmp_path / "deep.toml"
+    deep.write_text("[rules]\nwidth_tol_m = " + "[" * 100_000 + "]" * 100_000)
+    scan = str(Path(__file__).resolve().parents[1] / "assets" / "sim" / "plain_wall.pcd")
+    argv = ["detect", scan] if command == "detect" else ["eval", "--protocol", "--limit", "1"]
+    line = _one_line_error(capsys, [*argv, "--params", str(deep)])
+    assert line.endswith("deep.toml: not valid TOML: nested too deeply"), line
+
+
+def test_ctrl_c_during_eval_keeps_what_finished(tmp_path: Path) -> None:
+    """SIGINT in the middle of ``rbcdd eval --workers 2``: exit 130, and --out holds the
+    scans that had finished, marked partial."""
+    import signal
+    import subprocess
+    import time
+
+    out = tmp_path / "partial.json"
+    rbcdd = Path(sys.executable).parent / "rbcdd"
+    proc = subprocess.Popen(
+        [str(rbcdd), "eval", "--protocol", "--limit", "400", "--workers", "2", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stderr is not None
+    for line in proc.stderr:  # the progress lines come every 5% when stderr is not a terminal
+        if line.startswith("eval: ") and not line.startswith("eval: 0/"):
+            break
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr
+    assert "rbcdd: interrupted: " in stderr and "marked partial" in stderr
+    data = json.loads(out.read_text())
+    assert data["partial"] is True and data["scans_planned"] == 400
+    assert 0 < len(data["records"]) < 400
+    assert "interrupted" in stdout
+    report = ev.EvalReport.from_json(data)
+    assert report.partial and report.planned == 400

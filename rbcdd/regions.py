@@ -1,0 +1,52 @@
+"""Angle regions and distance bands: the cells of the method's Tables 1 and 2.
+
+A robot position around a door is described by its distance from the door's centre on the wall
+face and its angle from the wall line (0-180 degrees, 90 straight in front; see
+``docs/conventions.md``). The protocol's positions lie between 1.5 m and 3.5 m; the tables count
+them in five angle regions and four distance bands. This module is the one place those cells
+are defined: the simulator labels its samples with it, the evaluation counts with it, and the
+debugger draws its heatmap with it.
+
+A value on an inner edge belongs to the cell above it (30 degrees is in "30-60"); the outer
+edges belong to the outermost cells (180 degrees is in "150-180", 3.5 m in "3-3.5"). Values
+outside the table give None.
+"""
+
+from __future__ import annotations
+
+import math
+
+REGIONS = ("0-30", "30-60", "60-120", "120-150", "150-180")
+"""Angle regions, degrees from the wall line."""
+
+REGION_EDGES_DEG = (0.0, 30.0, 60.0, 120.0, 150.0, 180.0)
+"""The regions' edges, degrees: region ``i`` spans ``[edges[i], edges[i + 1])``."""
+
+BANDS = ("1.5-2", "2-2.5", "2.5-3", "3-3.5")
+"""Distance bands, metres from the door centre."""
+
+BAND_EDGES_M = (1.5, 2.0, 2.5, 3.0, 3.5)
+"""The bands' edges, metres: band ``j`` spans ``[edges[j], edges[j + 1])``."""
+
+_EPS = 1e-9  # grid positions computed in floating point land a hair off their nominal edge
+
+
+def _cell(value: float | None, names: tuple[str, ...], edges: tuple[float, ...]) -> str | None:
+    if value is None or not math.isfinite(value):
+        return None
+    if not edges[0] - _EPS <= value <= edges[-1] + _EPS:
+        return None
+    for name, upper in zip(names, edges[1:-1], strict=False):
+        if value < upper - _EPS:
+            return name
+    return names[-1]
+
+
+def region_of(angle_deg: float | None) -> str | None:
+    """The angle region of ``angle_deg`` (degrees from the wall line), None outside 0-180."""
+    return _cell(angle_deg, REGIONS, REGION_EDGES_DEG)
+
+
+def band_of(distance_m: float | None) -> str | None:
+    """The distance band of ``distance_m`` (metres), None outside 1.5-3.5 m."""
+    return _cell(distance_m, BANDS, BAND_EDGES_M)

@@ -1,0 +1,226 @@
+"""The rules composed: :func:`evaluate_candidate` for one plane, :func:`decide` for a scan (the
+candidates ranked, the verdict, its reason, and each plane's role)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rbcdd.extents import Extent, ExtentsResult
+from rbcdd.normals import NormalsResult
+from rbcdd.params import RuleParams
+from rbcdd.planes import Plane, PlanesResult
+from rbcdd.rules.checks import (
+    between_walls,
+    fill,
+    height,
+    on_floor,
+    parallel,
+    recess,
+    width,
+)
+from rbcdd.rules.geometry import (
+    _FLOOR_BELOW_M,
+    _FLOOR_ROLE_TOL_M,
+    _MAX_WALL_SAMPLES,
+    _angle_from_x,
+    _clamp,
+    _floor_at_foot,
+    _floor_under,
+)
+from rbcdd.rules.results import (
+    Candidate,
+    Decision,
+)
+from rbcdd.rules.support import (
+    SideSupport,
+    Surroundings,
+    wall_behind,
+    wall_extensions,
+    wall_support,
+)
+
+
+def decide(
+    normals: NormalsResult, planes: PlanesResult, extents: ExtentsResult, params: RuleParams
+) -> Decision:
+    """Apply the four rules to every candidate plane.
+
+    Parameters
+    ----------
+    normals : the normals stage's result (its points, aligned frame).
+    planes : the planes and their point labels.
+    extents : the planes' boxes and clipped sides.
+    params : the stage's parameters.
+    """
+    if not planes.planes:
+        return Decision(False, (), (), {}, f"no closed door: {planes.reason or 'no planes found'}")
+    pts = normals.points.reshape(-1, 3).astype(np.float64)
+    flat = planes.labels.ravel()
+    order = np.argsort(flat, kind="stable")
+    bounds = np.searchsorted(flat[order], np.arange(len(planes.planes) + 1))
+    members = {p.id: pts[order[bounds[p.id] : bounds[p.id + 1]]] for p in planes.planes}
+    for pid, m in members.items():
+        if len(m) > _MAX_WALL_SAMPLES:
+            members[pid] = m[:: len(m) // _MAX_WALL_SAMPLES + 1]
+    ext = {e.plane_id: e for e in extents.extents}
+    cos_h = math.cos(math.radians(params.parallel_tol_deg))
+    horizontal = {p.id for p in planes.planes if abs(p.normal[2]) > cos_h}
+    vertical = [p for p in planes.planes if abs(p.normal[2]) < math.sin(math.radians(45.0))]
+    walls = [p for p in vertical if _angle_from_x(p.normal) <= params.parallel_tol_deg]
+    extension = wall_extensions(pts[(flat < 0) & normals.valid.ravel()], walls)
+    cands = [p for p in vertical if p.n_points >= params.min_door_points]
+    jambs = [p for p in vertical if _angle_from_x(p.normal) > 45.0]
+    floors = [p for p in planes.planes if p.id in horizontal and p.centroid[2] < -_FLOOR_BELOW_M]
+    # the floor is the lowest of them: a table or a cabinet top below the sensor can hold more
+    # points than the floor beyond it
+    floors = [p for p in floors if p.n_points >= params.min_door_points] or floors
+    floor = min(floors, key=lambda p: p.centroid[2]) if floors else None
+    around = Surroundings(walls, jambs, members, extension, pts[normals.valid.ravel()])
+    results = [
+        evaluate_candidate(p, ext[p.id], around, params, _floor_under(floor, ext[p.id]))
+        for p in cands
+    ]
+    results.sort(key=lambda c: (-c.n_passed, -planes.planes[c.plane_id].n_points))
+    doors = tuple(c for c in results if c.is_door)
+    floor_z = None if floor is None else float(floor.centroid[2])
+    roles = _roles(planes.planes, results, walls, horizontal, ext, floor_z)
+    if doors:
+        d = doors[0]
+        reason = f"closed door: plane {d.plane_id} passes all four rules: {d.size_text()}"
+    elif not vertical:
+        reason = "no closed door: no vertical plane in view"
+    elif not results:
+        reason = (
+            f"no closed door: no vertical plane has {params.min_door_points} points "
+            "(rules.min_door_points)"
+        )
+    else:
+        best = results[0]
+        fail = best.first_failure()
+        assert fail is not None
+        reason = (
+            f"no closed door: best candidate plane {best.plane_id} fails rule {fail.rule} "
+            f"({fail.name}: {fail.detail or fail.value})"
+        )
+    return Decision(bool(doors), doors, tuple(results), roles, reason)
+
+
+def evaluate_candidate(
+    door: Plane, e: Extent, around: Surroundings, params: RuleParams, floor_z: float | None
+) -> Candidate:
+    """Every rule's check of one candidate plane, in rule order (parallel, between_walls,
+    recess, width, height, fill, on_floor), and its best estimates of size and centre."""
+    walls = around.walls
+    support = wall_support(door, e, around, params)
+    left, right = support
+    behind = wall_behind(door, e, around, params)
+    depth = recess(e, support, behind, walls, params)
+    across = width(e, support, params)
+    up = height(e, support, around.members, floor_z, params)
+    checks = (
+        parallel(door, support, walls, params),
+        between_walls(e, support, walls, params),
+        depth,
+        across.check,
+        up.check,
+        fill(e, params),
+        on_floor(e, floor_z, depth.value, params),
+    )
+    width_m, height_m, center = _best_estimate(
+        e, support, across.interval, up.interval, floor_z, params
+    )
+    return Candidate(
+        door.id,
+        checks,
+        left.plane_id if left is not None and left.is_plane else None,
+        right.plane_id if right is not None and right.is_plane else None,
+        across.interval,
+        up.interval,
+        width_m,
+        height_m,
+        center,
+        dict(e.clipped),
+    )
+
+
+def _best_estimate(
+    e: Extent,
+    support: SideSupport,
+    width_interval: tuple[float, float],
+    height_interval: tuple[float, float],
+    floor_z: float | None,
+    params: RuleParams,
+) -> tuple[float, float, np.ndarray]:
+    """Best estimates of a candidate's width, height (m) and (3,) centre (aligned frame): the
+    nominal size clamped to the intervals of sizes consistent with what was seen (the measured
+    size where both edges were seen), placed from the edges that were seen, a hidden bottom
+    edge at the floor."""
+    floor_z = _floor_at_foot(e, floor_z, params)[0]
+    left, right = support
+    w_lo, w_hi = width_interval
+    h_lo, h_hi = height_interval
+    half = e.size / 2
+    width_m = _clamp(params.door_width_m, w_lo, w_hi)
+    height_m = _clamp(params.door_height_m, h_lo, h_hi)
+    a_l, a_r = half[0], -half[0]
+    if e.clipped.get("left") and not e.clipped.get("right"):
+        a_l = a_r + width_m
+    elif e.clipped.get("right") and not e.clipped.get("left"):
+        a_r = a_l - width_m
+    elif (
+        e.clipped.get("left") and e.clipped.get("right") and left is not None and right is not None
+    ):
+        a_l, a_r = half[0] + left.gap_m, -half[0] - right.gap_m
+    b_t, b_b = half[1], -half[1]
+    if e.clipped.get("bottom") and floor_z is not None:
+        # the door stands on the floor: its hidden bottom edge is at floor height
+        rise = float(e.axes[2, 1]) if abs(float(e.axes[2, 1])) > 0.5 else 1.0
+        b_b = min(b_b, (floor_z - float(e.center[2])) / rise)
+        height_m = _clamp(params.door_height_m, max(h_lo, b_t - b_b), h_hi)
+        if e.clipped.get("top"):
+            b_t = b_b + height_m
+    elif e.clipped.get("top") and not e.clipped.get("bottom"):
+        b_t = b_b + height_m
+    elif e.clipped.get("bottom") and not e.clipped.get("top"):
+        b_b = b_t - height_m
+    center = e.center + e.axes[:, 0] * (a_l + a_r) / 2 + e.axes[:, 1] * (b_t + b_b) / 2
+    return float(width_m), float(height_m), center
+
+
+def _roles(
+    planes: tuple[Plane, ...],
+    cands: list[Candidate],
+    walls: list[Plane],
+    horizontal: set[int],
+    ext: dict[int, Extent],
+    floor_z: float | None,
+) -> dict[int, str]:
+    """Each plane's role for people; a horizontal plane is "floor" when level with the floor
+    the rules stood doors on (within ``_FLOOR_ROLE_TOL_M``), not a table top above it."""
+    roles: dict[int, str] = {}
+    wall_ids = {w.id for w in walls}
+    support = {i for c in cands for i in (c.wall_left, c.wall_right) if i is not None}
+    door_ids = {c.plane_id for c in cands if c.is_door}
+    near_door = [ext[i] for i in door_ids]
+    for p in planes:
+        if p.id in door_ids:
+            roles[p.id] = "door"
+        elif p.id in horizontal:
+            level = floor_z is not None and abs(p.centroid[2] - floor_z) < _FLOOR_ROLE_TOL_M
+            roles[p.id] = "floor" if level else "rejected"
+        elif p.id in support or (
+            p.id in wall_ids and not any(c.plane_id == p.id and c.n_passed >= 3 for c in cands)
+        ):
+            roles[p.id] = "wall"
+        elif any(c.plane_id == p.id and c.checks[0].passed for c in cands):
+            roles[p.id] = "door_candidate"
+        elif abs(p.normal[1]) > 0.8 and any(
+            float(np.linalg.norm((ext[p.id].center - d.center)[:2])) < 0.5 * d.width + 0.4
+            for d in near_door
+        ):
+            roles[p.id] = "frame"
+        else:
+            roles[p.id] = "rejected"
+    return roles
