@@ -27,6 +27,7 @@ from app.sources import (
     scan_files,
     unique_labels,
 )
+from app.timeline import LogSession, open_session
 from rbcdd.errors import ParamError, ScanError
 from rbcdd.io import SCAN_SUFFIXES
 
@@ -78,36 +79,46 @@ def exposure_warning(host: str, port: int, folder: Path | None) -> str | None:
     )
 
 
-def resolve_source(source: str | Path | None) -> tuple[list[Path], ScanSource, Path | None]:
-    """The scan list, the first scan and the served folder for a command-line source.
+def resolve_source(
+    source: str | Path | None,
+) -> tuple[list[Path], ScanSource, Path | None, LogSession | None]:
+    """The scan list, the first scan, the served folder and the log (if the source is one) for
+    a command-line source.
 
     A folder is served with its scans; a file is served with its own folder (so its sidecar,
-    and the scans beside it, can be read), first in the list; nothing above that folder. With
-    no source, the bundled scans are listed and only ``assets/`` is served.
+    and the scans beside it, can be read), first in the list; nothing above that folder. A
+    robot log (a bag, a folder of depth images) opens in the Timeline tab on its first frame.
+    With no source, the bundled scans are listed and only ``assets/`` is served.
 
     Raises
     ------
-    ScanError : the path does not exist, or a folder holds no scan.
+    ScanError : the path does not exist, a folder holds no scan, or a log cannot be read.
     """
+    from rbcdd.io.logs import is_log
+
     bundled = bundled_scans()
     if source is None:
         first = default_scan()
         if first is None:
             raise ScanError(f"no bundled scan under {ASSETS_DIR}; give a scan file or folder")
-        return bundled, file_source(first), None
+        return bundled, file_source(first), None, None
     p = Path(source)
+    if is_log(p):
+        session = open_session(p)
+        folder = p if p.is_dir() else p.parent
+        return bundled, session.source(0), folder, session
     if p.is_dir():
         found = scan_files(p)
         if not found:
             raise ScanError(f"{p}: no scan files ({', '.join(SCAN_SUFFIXES)}) in this folder")
         labels = unique_labels(found)
         first_label = next(iter(labels))
-        return found, file_source(labels[first_label], label=first_label), p
+        return found, file_source(labels[first_label], label=first_label), p, None
     if not p.is_file():
         raise ScanError(f"{p}: no such file or folder")
     folder = p.parent
     beside = [q for q in scan_files(folder) if q.name != p.name]
-    return [p, *beside], file_source(p), folder
+    return [p, *beside], file_source(p), folder, None
 
 
 def serve(
@@ -140,13 +151,21 @@ def serve(
     """
     if not max_upload_mb > 0:
         raise ParamError(f"max_upload_mb must be > 0; got {max_upload_mb}")
-    scans, first, folder = resolve_source(source)
+    scans, first, folder, session = resolve_source(source)
     report = Path(eval_report) if eval_report else None
     if report is not None and not report.is_file():
         raise ScanError(f"{report}: no such evaluation report")
     server = viser.ViserServer(host=host, port=port, label="rbcdd debugger", verbose=False)
     try:
-        app = DebuggerApp(server, scans, first, folder, report, max_upload_mb=max_upload_mb)
+        app = DebuggerApp(
+            server,
+            scans,
+            first,
+            folder,
+            report,
+            max_upload_mb=max_upload_mb,
+            log_session=session,
+        )
     except BaseException:
         server.stop()
         raise

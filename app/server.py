@@ -59,6 +59,7 @@ from app.sources import (
     file_source,
     unique_labels,
 )
+from app.timeline import LOG_UPLOAD_SUFFIXES, LogSession, TimelineTab, open_session
 from app.uploads import MB, UploadLimit, lying_message, too_large_message
 from app.viser_compat import wait_sent
 from app.worker import Worker
@@ -138,6 +139,8 @@ class DebuggerApp:
     folder : the folder given on the command line, if any (for resolving report entries).
     eval_report : an ``rbcdd eval`` JSON to show in the failures tab from the start.
     max_upload_mb : largest accepted upload, MB.
+    log_session : a robot log to open in the Timeline tab from the start (``initial`` is then
+        its first frame).
     roots : what the app may read besides the uploads folder; by default ``folder`` (or, with
         no folder, the first scan's file) and the bundled ``assets/``. Resolved once, here: a
         symlink planted later cannot widen them. A report adds only the files it names
@@ -153,6 +156,7 @@ class DebuggerApp:
         eval_report: Path | None = None,
         max_upload_mb: float = DEFAULT_MAX_UPLOAD_MB,
         roots: Sequence[Path] | None = None,
+        log_session: LogSession | None = None,
     ) -> None:
         if not max_upload_mb > 0:
             raise ParamError(f"max_upload_mb must be > 0; got {max_upload_mb}")
@@ -176,12 +180,13 @@ class DebuggerApp:
             dict.fromkeys(Path(r).resolve() for r in (*roots, Path(self._tmp.name)))
         )
         self._n_uploads = 0
+        self._framed_log: str | None = None
         self._sources: dict[str, ScanSource] = {}
         for label, path in unique_labels(scans).items():
             self._sources[label] = file_source(path, label=label, roots=self.roots)
-        if initial.label not in self._sources:
-            self._sources = {initial.label: initial, **self._sources}
-        self._source = self._sources[initial.label]
+        if initial.entry not in self._sources:
+            self._sources = {initial.entry: initial, **self._sources}
+        self._source = initial
 
         server.gui.configure_theme(control_width="large", show_share_button=False)
         server.scene.set_up_direction("+z")
@@ -199,7 +204,10 @@ class DebuggerApp:
             self.failures.load_report(
                 eval_report.read_bytes(), str(eval_report), eval_report.parent
             )
-        self._submit(f"load {initial.label}")
+        if log_session is not None:
+            self.timeline.open(log_session)  # it shows the log's first frame
+        else:
+            self._submit(f"load {initial.label}")
 
     # ------------------------------------------------------------------------------ GUI
 
@@ -232,12 +240,12 @@ class DebuggerApp:
         load.on_upload(self._load_params)
         with tabs.add_tab("Scene"):
             self.scan_pick = gui.add_dropdown(
-                "scan", tuple(self._sources), initial_value=self._source.label
+                "scan", tuple(self._sources), initial_value=self._source.entry
             )
             prev_b = gui.add_button("◀ previous scan")
             next_b = gui.add_button("next scan ▶")
             self.upload = gui.add_upload_button(
-                "Upload scan (PCD, PLY, NPZ)", mime_type=",".join(SCAN_SUFFIXES)
+                "Upload scan or log", mime_type=",".join((*SCAN_SUFFIXES, *LOG_UPLOAD_SUFFIXES))
             )
             self.upload_frame = gui.add_dropdown(
                 "upload frame",
@@ -263,6 +271,9 @@ class DebuggerApp:
             box.on_update(functools.partial(self._toggled, name))
         snap_viser.on_click(lambda e: self._send_snapshot(e, "viser"))
         snap_html.on_click(lambda e: self._send_snapshot(e, "html"))
+        self.timeline = TimelineTab(
+            self.load_source, lambda: self.params, self.server, tabs.add_tab("Timeline")
+        )
         self.scenario = ScenarioTab(self.load_source, gui, tabs.add_tab("Scenario"))
         self.failures = FailuresTab(self, tabs.add_tab("Failures"))
 
@@ -294,6 +305,7 @@ class DebuggerApp:
             self._params = params
             self.controls.show(params)
             self._submit(cause)
+        self.timeline.params_changed()
 
     def load_source(self, source: ScanSource) -> None:
         """Show another scan (with the current parameters)."""
@@ -328,6 +340,7 @@ class DebuggerApp:
                 return
             self._params = new
             self._submit(f"{dotted} = {'(the scan’s own)' if value is None else value}")
+        self.timeline.params_changed()
 
     def _control_error(self, spec: panels.ControlSpec, message: str) -> None:
         self.notify("Invalid parameter", message)
@@ -389,7 +402,7 @@ class DebuggerApp:
     def _step_scan(self, step: int) -> None:
         labels = list(self._sources)
         with self._lock:
-            current = self._source.label
+            current = self._source.entry
         i = labels.index(current) if current in labels else 0
         self.load_source(self._sources[labels[(i + step) % len(labels)]])
 
@@ -399,11 +412,11 @@ class DebuggerApp:
             return
         name = Path(f.name or "upload").name
         suffix = Path(name).suffix.lower()
-        if suffix not in SCAN_SUFFIXES:
+        if suffix not in (*SCAN_SUFFIXES, *LOG_UPLOAD_SUFFIXES):
             self.notify(
                 "Cannot load upload",
                 f"{name}: unsupported file type {suffix or '(none)'}; "
-                f"use {', '.join(SCAN_SUFFIXES)}",
+                f"use {', '.join((*SCAN_SUFFIXES, *LOG_UPLOAD_SUFFIXES))}",
             )
             return
         with self._lock:
@@ -415,8 +428,22 @@ class DebuggerApp:
         label = (
             f"upload: {name}" if f"upload: {name}" not in self._sources else f"upload {n}: {name}"
         )
+        if suffix in LOG_UPLOAD_SUFFIXES:
+            self.open_log(path, label)
+            return
         frame = str(self.upload_frame.value)
         self.load_source(file_source(path, label=label, frame=frame, roots=self.roots))
+
+    def open_log(self, path: Path, label: str) -> None:
+        """Open a robot log in the Timeline tab and show its first frame."""
+        from rbcdd.io.logs import LogError
+
+        try:
+            session = open_session(path, label)
+        except LogError as exc:
+            self.notify("Cannot open log", f"{label}: {exc}")
+            return
+        self.timeline.open(session)
 
     def _picked(self, plane_id: int) -> None:
         """A plane's surface was clicked: select it in the details panel (for every browser)."""
@@ -520,8 +547,8 @@ class DebuggerApp:
                 return False
             previous = self._shown
             self._shown = outcome
-            if label not in self._sources:
-                self._sources[label] = source
+            if source.entry not in self._sources:
+                self._sources[source.entry] = source
             same_scan = previous is not None and previous.request.source.key == source.key
             # plane ids mean nothing across scans: a new scan starts on its door (or first plane)
             selected = self._selected_plane if same_scan else None
@@ -531,6 +558,7 @@ class DebuggerApp:
                 (c for c in choices if panels.plane_from_choice(c) == door), choices[0]
             )
             self._show_panels(outcome, headline, verdict, timings, scan_info)
+            self.timeline.shown(source, result.decision.closed_door)
             self.worker.note_applied(generation)
             self._scene_behind = (outcome, choice)
         wait_sent(self.server, PANELS_LEAD_TIMEOUT_S)
@@ -561,7 +589,7 @@ class DebuggerApp:
         drag the scene of a result that a newer request supersedes within ``SCENE_GRACE_S`` is
         not drawn at all.
         """
-        result, label = outcome.result, outcome.request.source.label
+        result = outcome.result
         with self.server.atomic():
             self.headline.content = headline
             self.verdict_md.content = verdict
@@ -575,8 +603,8 @@ class DebuggerApp:
             )
             if tuple(self.scan_pick.options) != tuple(self._sources):
                 self.scan_pick.options = tuple(self._sources)
-            if self.scan_pick.value != label:
-                panels.set_value(self.scan_pick, label)
+            if self.scan_pick.value != outcome.request.source.entry:
+                panels.set_value(self.scan_pick, outcome.request.source.entry)
 
     def _draw_scene(self, outcome: Outcome, choice: str) -> None:
         """Draw an outcome's layers and select its plane, in one atomic block.
@@ -594,8 +622,17 @@ class DebuggerApp:
                 panels.set_value(self.plane_pick, choice)  # its callback shows the details
             else:
                 self._plane_chosen()
-            if outcome.plan.camera is not None:
+            key = outcome.request.source.key
+            log_frame = key.startswith("log:")
+            if log_frame:
+                self.timeline.draw(outcome.result)
+            elif self.timeline.session is not None:
+                self.timeline.hide()
+            # the frames of one log keep the view: the scene moves as the robot does
+            same_log = log_frame and self._framed_log == key.rsplit(":", 1)[0]
+            if outcome.plan.camera is not None and not same_log:
                 self._move_cameras(*outcome.plan.camera)
+            self._framed_log = key.rsplit(":", 1)[0] if log_frame else None
 
     def _move_cameras(self, position: Any, look_at: Any) -> None:
         pos = np.asarray(position, dtype=np.float64)
@@ -628,7 +665,7 @@ class DebuggerApp:
         with self._lock:
             if self._source.key == source.key and shown is not None:
                 self._source = shown.request.source
-            back = None if shown is None else shown.request.source.label
+            back = None if shown is None else shown.request.source.entry
         if back is not None and self.scan_pick.value != back:
             panels.set_value(self.scan_pick, back)
         if isinstance(exc, _LoadError):
@@ -650,6 +687,7 @@ class DebuggerApp:
         self.status.content = "⚠ unexpected error; showing the last good result"
 
     def close(self) -> None:
-        """Stop the worker and remove the uploads' temporary folder."""
+        """Stop the worker and the timeline's pass, remove the uploads' temporary folder."""
         self.worker.stop()
+        self.timeline.close()
         self._tmp.cleanup()

@@ -63,12 +63,20 @@ class ScanSource:
     loader : reads or simulates the scan; raises :class:`rbcdd.errors.ScanError` (or
         :class:`rbcdd.errors.ParamError` for a bad simulation setting).
     path : the file, for file sources.
+    listed_as : the scan list's entry it belongs to when that is not its own label (a frame of
+        a robot log is listed as the log); None: its label.
     """
 
     key: str
     label: str
     loader: Callable[[], Scan] = field(compare=False, repr=False)
     path: Path | None = None
+    listed_as: str | None = None
+
+    @property
+    def entry(self) -> str:
+        """Its entry in the scan list."""
+        return self.listed_as or self.label
 
     def load(self) -> Scan:
         """Read (or simulate) the scan."""

@@ -447,7 +447,7 @@ def test_browser_bad_uploads_and_the_size_limit(
     while handle.server.gui._current_file_upload_states and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not handle.server.gui._current_file_upload_states
-    button = page.get_by_role("button", name="Upload scan (PCD, PLY, NPZ)")
+    button = page.get_by_role("button", name="Upload scan or log")
     button.wait_for()
     page.wait_for_function(
         "() => ![...document.querySelectorAll('button')].some("

@@ -563,9 +563,9 @@ def test_sources_and_labels(tmp_path: Path) -> None:
     a, b = tmp_path / "a" / "x.pcd", tmp_path / "b" / "x.pcd"
     labels = unique_labels([a, b, a])
     assert list(labels) == ["a/x.pcd", "b/x.pcd"]
-    scans, first, folder = resolve_source(str(OFFICE.parent))
+    scans, first, folder, _ = resolve_source(str(OFFICE.parent))
     assert folder == OFFICE.parent and first.path in scans and len(scans) >= 2
-    scans, first, folder = resolve_source(str(NO_DOOR))
+    scans, first, folder, _ = resolve_source(str(NO_DOOR))
     assert first.path == NO_DOOR and folder == NO_DOOR.parent and scans[0] == NO_DOOR
     assert set(scans) == set(OFFICE.parent.glob("*.pcd")), "a file serves its own folder"
     with pytest.raises(ScanError, match="no such file"):

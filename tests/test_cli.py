@@ -18,10 +18,9 @@ def test_every_subcommand_has_its_module() -> None:
     parser = build_parser()
     sub = next(a for a in parser._actions if a.dest == "command")
     names = set(sub.choices)  # type: ignore[arg-type]
-    assert names == {"detect", "generate", "eval", "sweep", "params", "app"}
-    assert {m.__name__ for m in COMMANDS} == {
-        f"rbcdd.cli.{m}" for m in ("detect", "generate", "evaluate", "sweep", "params", "app")
-    }
+    assert names == {"detect", "info", "generate", "eval", "sweep", "params", "app"}
+    modules = ("detect", "info", "generate", "evaluate", "sweep", "params", "app")
+    assert {m.__name__ for m in COMMANDS} == {f"rbcdd.cli.{m}" for m in modules}
 
 
 def test_version(capsys: pytest.CaptureFixture[str]) -> None:

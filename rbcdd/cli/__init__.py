@@ -1,6 +1,7 @@
 """The ``rbcdd`` command line, one module per subcommand.
 
-``detect`` (:mod:`rbcdd.cli.detect`), ``generate`` (:mod:`rbcdd.cli.generate`), ``eval``
+``detect`` (:mod:`rbcdd.cli.detect`, with robot logs in :mod:`rbcdd.cli.logs`), ``info``
+(:mod:`rbcdd.cli.info`), ``generate`` (:mod:`rbcdd.cli.generate`), ``eval``
 (:mod:`rbcdd.cli.evaluate`), ``sweep`` (:mod:`rbcdd.cli.sweep`), ``params``
 (:mod:`rbcdd.cli.params`) and ``app`` (:mod:`rbcdd.cli.app`); each module adds its parser
 with ``register`` and runs it with the function it sets as ``func``. Errors that are the
@@ -16,10 +17,10 @@ import sys
 from collections.abc import Sequence
 
 from rbcdd import __version__
-from rbcdd.cli import app, detect, evaluate, generate, params, sweep
+from rbcdd.cli import app, detect, evaluate, generate, info, params, sweep
 from rbcdd.errors import RbcddError
 
-COMMANDS = (detect, generate, evaluate, sweep, params, app)
+COMMANDS = (detect, info, generate, evaluate, sweep, params, app)
 """The subcommands' modules, in the order ``rbcdd --help`` lists them."""
 
 

@@ -1,5 +1,6 @@
 """``rbcdd generate protocol OUT``: simulate the paper's protocol and write it as scan files
-with ground-truth sidecars (or, with ``--dry-run``, only print its Table 1)."""
+with ground-truth sidecars (or, with ``--dry-run``, only print its Table 1);
+``rbcdd generate drive OUT``: record a simulated robot drive as a ROS bag, its truth beside it."""
 
 from __future__ import annotations
 
@@ -33,6 +34,60 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="scan file format (both keep the 640x480 organization; default pcd)",
     )
     gp.set_defaults(func=run_protocol)
+    gd = gsub.add_parser(
+        "drive",
+        help="a robot driving past doors, recorded as a ROS bag (truth in a sidecar)",
+    )
+    gd.add_argument("out", metavar="OUT", help="the bag (ROS1: OUT.bag; ROS2: the folder OUT)")
+    gd.add_argument("--format", choices=("ros1", "ros2", "mcap"), default="ros1")
+    depth = gd.add_mutually_exclusive_group()
+    depth.add_argument(
+        "--depth-image",
+        action="store_true",
+        help="record a 16UC1 depth Image and its CameraInfo (default: PointCloud2)",
+    )
+    depth.add_argument(
+        "--compressed-depth",
+        action="store_true",
+        help="record the compressedDepth transport (PNG) and its CameraInfo",
+    )
+    gd.add_argument("--frames", type=int, default=None, metavar="N", help="at most N frames")
+    gd.add_argument("--seed", type=int, default=0, help="the drive's seed (default 0)")
+    gd.add_argument("--modules", type=int, default=6, metavar="N", help="wall modules (default 6)")
+    gd.add_argument("--rate", type=float, default=15.0, metavar="HZ", help="camera rate (15)")
+    gd.add_argument(
+        "--odom-drift",
+        type=float,
+        default=0.0,
+        metavar="DEG",
+        help="the odometry's yaw error at the end of the drive (default 0)",
+    )
+    gd.set_defaults(func=run_drive)
+
+
+def run_drive(args: argparse.Namespace) -> int:
+    """Record a simulated drive."""
+    from rbcdd.synth.drive import random_drive
+    from rbcdd.synth.record import write_drive
+
+    if args.frames is not None and args.frames < 1:
+        raise RbcddError(f"--frames must be at least 1; got {args.frames}")
+    drive = random_drive(
+        args.seed, args.modules, camera_rate_hz=args.rate, odom_drift_deg=args.odom_drift
+    )
+    depth = "image" if args.depth_image else "compressed" if args.compressed_depth else "points"
+    total = len(drive.camera_times_s()) if args.frames is None else args.frames
+    path = write_drive(
+        Path(args.out),
+        drive,
+        fmt=args.format,
+        depth=depth,
+        frames=args.frames,
+        progress=ProgressBar("generate"),
+    )
+    states = ", ".join(m.state for m in drive.modules)
+    print(f"Wrote {path} ({min(total, len(drive.camera_times_s()))} frames; modules: {states})")
+    return 0
 
 
 def run_protocol(args: argparse.Namespace) -> int:

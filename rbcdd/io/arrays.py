@@ -13,6 +13,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from rbcdd.errors import ScanError
 from rbcdd.io.organize import MIN_POINTS as MIN_GRID_POINTS
@@ -39,29 +40,58 @@ MILLIMETRE_MEDIAN_RANGE = 100.0
 """A median range above this many 'metres' means the file is in millimetres."""
 
 
+@njit(cache=True)
+def _clean_kernel(flat: np.ndarray, out: np.ndarray) -> tuple[int, int, int, float, np.ndarray]:
+    """One pass over (N, 3) points: write them to ``out`` (float32) with every point that has
+    a non-finite coordinate, or lies at exactly (0, 0, 0), set to NaN; return the number of
+    valid points, of points with an infinite coordinate, of points at the origin, the largest
+    absolute coordinate of the valid ones, and their (min x, min y, min z, max x, max y, max z).
+    """
+    n_valid, n_inf, n_origin = 0, 0, 0
+    biggest = 0.0
+    box = np.empty(6)
+    box[:3] = np.inf
+    box[3:] = -np.inf
+    for i in range(flat.shape[0]):
+        x, y, z = flat[i, 0], flat[i, 1], flat[i, 2]
+        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+            if np.isinf(x) or np.isinf(y) or np.isinf(z):
+                n_inf += 1
+            out[i, 0] = out[i, 1] = out[i, 2] = np.nan
+            continue
+        if x == 0.0 and y == 0.0 and z == 0.0:
+            n_origin += 1
+            out[i, 0] = out[i, 1] = out[i, 2] = np.nan
+            continue
+        n_valid += 1
+        out[i, 0], out[i, 1], out[i, 2] = x, y, z
+        for k, v in enumerate((x, y, z)):
+            biggest = max(biggest, abs(v))
+            box[k] = min(box[k], v)
+            box[k + 3] = max(box[k + 3], v)
+    return n_valid, n_inf, n_origin, biggest, box
+
+
 def validate_points(xyz: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
     """Check units and content; return float32 points (non-finite set to NaN) and notes."""
     notes: list[str] = []
-    pts = np.array(xyz, dtype=np.float64, copy=True)
-    finite = np.isfinite(pts).all(axis=-1)
-    bad = np.isinf(pts).any(axis=-1)
-    if bad.any():
-        notes.append(f"{int(bad.sum())} points with infinite coordinates set to no-return")
+    arr = np.asarray(xyz)
+    if arr.dtype not in (np.float32, np.float64):
+        arr = arr.astype(np.float64)
+    flat = np.ascontiguousarray(arr.reshape(-1, 3))
+    out = np.empty(flat.shape, dtype=np.float32)
+    n_valid, n_inf, n_origin, biggest, box = _clean_kernel(flat, out)
+    if n_inf:
+        notes.append(f"{n_inf} points with infinite coordinates set to no-return")
     # (0, 0, 0) is where drivers that write no NaN put a pixel without a return (the Azure
     # Kinect SDK, many depth-image converters); no sensor returns its own centre
-    origin = finite & (pts == 0.0).all(axis=-1)
-    if origin.any():
-        notes.append(
-            f"{int(origin.sum())} points at the sensor's origin (0, 0, 0) taken as no return"
-        )
-        finite &= ~origin
-    pts[~finite] = np.nan
-    n_valid = int(finite.sum())
+    if n_origin:
+        notes.append(f"{n_origin} points at the sensor's origin (0, 0, 0) taken as no return")
     if n_valid == 0:
-        if origin.any():
-            nan = int((~finite).sum()) - int(origin.sum())
+        if n_origin:
+            nan = len(flat) - n_origin
             raise ScanError(
-                f"scan has no valid points ({int(origin.sum())} at (0, 0, 0), no return"
+                f"scan has no valid points ({n_origin} at (0, 0, 0), no return"
                 + (f"; {nan} NaN)" if nan else ")")
             )
         raise ScanError("scan has no valid points (all NaN or empty)")
@@ -69,13 +99,11 @@ def validate_points(xyz: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
         raise ScanError(
             f"scan has only {n_valid} valid points; at least {MIN_VALID_POINTS} are needed"
         )
-    valid = pts[finite]
-    biggest = float(np.abs(valid).max())
     # the median range of a regular sample is as telling as that of every point, and cheaper
-    sample = valid[:: max(1, len(valid) // 20000)]
+    valid = out[~np.isnan(out[:, 0])]
+    sample = valid[:: max(1, len(valid) // 20000)].astype(np.float64)
     with np.errstate(over="ignore"):  # ranges beyond 1e154 m overflow; refused below anyway
-        rng = np.linalg.norm(sample, axis=1)
-    median = float(np.median(rng))
+        median = float(np.median(np.linalg.norm(sample, axis=1)))
     if MILLIMETRE_MEDIAN_RANGE < median < 1.0e5:
         raise ScanError(
             f"values look like millimetres (median range {median:.0f}); convert to metres"
@@ -85,9 +113,9 @@ def validate_points(xyz: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
             f"coordinates reach {biggest:.3g} m; the limit is {MAX_ABS_COORD_M:.0f} m "
             "(corrupt or wrong units)"
         )
-    if float(np.ptp(valid, axis=0).max()) < 1e-6:
+    if float((box[3:] - box[:3]).max()) < 1e-6:
         raise ScanError("every valid point is the same point: the scan has no extent")
-    return pts.astype(np.float32), tuple(notes)
+    return out.reshape(arr.shape), tuple(notes)
 
 
 def _looks_optical(pts: np.ndarray) -> bool:

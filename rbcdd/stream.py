@@ -1,0 +1,90 @@
+"""The detector over a stream of frames (a robot log), in order, on one process or several.
+
+:func:`detect_frames` takes the frames a log yields (:class:`rbcdd.io.logs.LogFrame`) and gives
+back, in the same order, each with its ``rbcdd detect --json`` object (and the log's keys:
+``frame``, ``stamp_ns``, ``topic``) or its error. With several workers the frames are decoded
+here while the workers run the pipeline; at most ``2 x workers`` frames are in flight, so the
+memory stays that of a few frames whatever the log's length.
+"""
+
+from __future__ import annotations
+
+import collections
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+from rbcdd.errors import RbcddError
+from rbcdd.io.logs import LogFrame
+from rbcdd.params import Params
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """One frame and what the detector made of it.
+
+    Attributes
+    ----------
+    frame : the frame as read (its scan is dropped once detected, to keep memory flat).
+    report : the ``--json`` object with ``frame``, ``stamp_ns`` and ``topic``; None on error.
+    error : why the frame has no verdict (it could not be decoded, or a stage failed).
+    """
+
+    frame: LogFrame
+    report: dict[str, Any] | None
+    error: str | None = None
+
+
+def frame_report(
+    frame: LogFrame, params: Params, file: str
+) -> tuple[dict[str, Any] | None, str | None]:
+    """The ``--json`` object of one decoded frame, or its error."""
+    from rbcdd.pipeline import detect, to_json
+
+    if frame.scan is None:
+        return None, frame.error or "no scan"
+    try:
+        report = to_json(detect(frame.scan, params), file)
+    except RbcddError as exc:
+        return None, str(exc)
+    report["notes"] = [*frame.notes, *report["notes"]]
+    report.update(frame=frame.index, stamp_ns=frame.stamp_ns, topic=frame.topic)
+    return report, None
+
+
+def _light(frame: LogFrame) -> LogFrame:
+    """The frame without its points (what travels back and is kept)."""
+    from dataclasses import replace
+
+    return replace(frame, scan=None)
+
+
+def detect_frames(
+    frames: Iterable[LogFrame], params: Params, file: str, workers: int = 1
+) -> Iterator[FrameResult]:
+    """Each frame's verdict, in the frames' order.
+
+    Parameters
+    ----------
+    frames : what :meth:`rbcdd.io.logs.RobotLog.frames` yields.
+    params : the pipeline's parameters.
+    file : what the reports' ``file`` key says (the log's path).
+    workers : 1 runs here; more runs the pipeline in that many local processes.
+    """
+    if workers <= 1:
+        for frame in frames:
+            report, error = frame_report(frame, params, file)
+            yield FrameResult(_light(frame), report, error)
+        return
+    from rbcdd.parallel import process_pool
+
+    with process_pool(workers) as pool:
+        pending: collections.deque[tuple[LogFrame, Any]] = collections.deque()
+        for frame in frames:
+            pending.append((_light(frame), pool.submit(frame_report, frame, params, file)))
+            while len(pending) >= 2 * workers:
+                done, fut = pending.popleft()
+                yield FrameResult(done, *fut.result())
+        while pending:
+            done, fut = pending.popleft()
+            yield FrameResult(done, *fut.result())

@@ -1,0 +1,139 @@
+"""The debugger on a robot log: the Timeline tab's slider, steps, "change" jumps and verdict
+strip, in-process and in a real browser (Debian's chromium through Playwright).
+
+The log is a simulated drive past a closed door and then plain wall (12 frames, half a second
+apart), so its verdicts change once: closed door for the first frames, none once the door is
+behind the robot."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from app.main import AppHandle, serve
+from app.timeline import CLOSED, NO_DOOR, NOT_RUN, next_change, strip_figure
+from rbcdd.synth.drive import random_drive
+from rbcdd.synth.record import write_drive
+
+N_FRAMES = 12
+
+
+@pytest.fixture(scope="module")
+def drive_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    drive = random_drive(2, 3, camera_rate_hz=2.0, states=("closed", "wall", "wall"))
+    return write_drive(tmp_path_factory.mktemp("timeline") / "past_a_door", drive, frames=N_FRAMES)
+
+
+@pytest.fixture(scope="module")
+def app(drive_bag: Path) -> Iterator[AppHandle]:
+    handle = serve(str(drive_bag), port=0, block=False)
+    assert handle.app.wait_idle(60)
+    yield handle
+    handle.stop()
+
+
+def strip_done(handle: AppHandle, timeout: float = 120.0) -> np.ndarray:
+    deadline = time.monotonic() + timeout
+    tl = handle.app.timeline
+    while time.monotonic() < deadline:
+        if tl.strip_complete():
+            return tl.verdicts.copy()
+        time.sleep(0.2)
+    raise AssertionError(f"the strip did not finish: {tl.verdicts}")
+
+
+def shows_frame(page: Any, i: int) -> None:
+    """Wait until the headline names frame ``i`` of the log."""
+    page.wait_for_function(
+        "n => [...document.querySelectorAll('h3')].some(h => h.parentElement.innerText"
+        ".includes('past_a_door.bag #' + n + ' '))",
+        arg=str(i),
+        timeout=45_000,
+    )
+
+
+def test_next_change_finds_the_frame_where_the_verdict_changes() -> None:
+    v = np.array([CLOSED, CLOSED, NOT_RUN, CLOSED, NO_DOOR, NO_DOOR], dtype=np.int8)
+    assert next_change(v, 0, 1) == 4 and next_change(v, 5, -1) == 3
+    assert next_change(v, 4, 1) is None
+    assert next_change(v, 2, 1, shown=CLOSED) == 4, "an unrun frame uses the verdict shown"
+    fig = strip_figure(v, 3)
+    assert len(fig.data[0].z[0]) == 6 and fig.layout.shapes[0].x0 == 3
+
+
+def test_the_log_opens_on_its_first_frame_with_its_trajectory(app: AppHandle) -> None:
+    tl = app.app.timeline
+    assert tl.session is not None and tl.session.n_frames == N_FRAMES
+    assert tl.session.fixed_frame == "map"
+    assert tl.session.trajectory is not None and np.isfinite(tl.session.trajectory).all()
+    shown = app.app.shown
+    assert shown is not None and shown.request.source.label.endswith("#0")
+    assert tl._trajectory is not None and tl._trajectory.visible
+    assert "past_a_door.bag #0" not in app.app.scan_pick.options, "frames stay off the scan list"
+
+
+def test_the_strip_fills_and_change_jumps_to_where_the_verdict_changes(app: AppHandle) -> None:
+    verdicts = strip_done(app)
+    assert set(verdicts.tolist()) == {CLOSED, NO_DOOR}
+    tl = app.app.timeline
+    tl.show(0)
+    assert app.app.wait_idle(60)
+    tl.jump_change(1)
+    assert app.app.wait_idle(60)
+    first_other = int(np.flatnonzero(verdicts != verdicts[0])[0])
+    assert tl.current == first_other
+    shown = app.app.shown
+    assert shown is not None
+    assert shown.result.decision.closed_door == bool(verdicts[first_other] == CLOSED)
+    tl.step(-1)
+    assert app.app.wait_idle(60) and tl.current == first_other - 1
+
+
+def test_a_parameter_change_reruns_the_frame_and_the_strip(app: AppHandle) -> None:
+    strip_done(app)
+    tl = app.app.timeline
+    app.app.set_params(app.app.params.replace("rules.min_door_points", 100_000), "no candidates")
+    assert app.app.wait_idle(60)
+    shown = app.app.shown
+    assert shown is not None and not shown.result.decision.closed_door
+    time.sleep(1.5)  # the strip restarts once the parameters settle
+    assert (strip_done(app) == NO_DOOR).all()
+    from rbcdd.params import Params
+
+    app.app.set_params(Params(), "reset")
+    assert app.app.wait_idle(60)
+    tl.show(0)
+    assert app.app.wait_idle(60)
+
+
+@pytest.mark.browser
+@pytest.mark.slow
+def test_scrubbing_a_bag_in_the_browser(browser: Any, app: AppHandle) -> None:
+    from test_app_browser import headline, open_tab, wait_text
+
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    page.set_default_timeout(45_000)
+    try:
+        page.goto(app.url)
+        page.locator("h3", has_text="Verdict:").first.wait_for()
+        verdicts = strip_done(app)
+        open_tab(page, "Timeline")
+        wait_text(page, f"strip: {N_FRAMES} of {N_FRAMES} frames")
+        assert page.locator(".js-plotly-plot").count() >= 1, "the verdict strip is drawn"
+        first = headline(page)
+        assert "#0" in first
+        page.get_by_role("button", name="change ▶").click()
+        target = int(np.flatnonzero(verdicts != verdicts[0])[0])
+        shows_frame(page, target)
+        after = headline(page)
+        word = "CLOSED DOOR" if verdicts[target] == CLOSED else "no closed door"
+        assert f"Verdict: {word}" in after and after != first
+        page.get_by_role("button", name="◀ prev").click()
+        shows_frame(page, target - 1)
+    finally:
+        page.close()
