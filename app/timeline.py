@@ -14,7 +14,11 @@ parameter change re-runs the frame on screen at once (the worker) and the strip 
 
 With transforms in the log, the robot's **trajectory** in the fixed frame (``map`` when the
 log has it, else ``odom``) is drawn in the scene, in the frame on screen's aligned frame, with
-the camera's pose at each frame marked.
+the camera's pose at each frame marked; and the strip's pass is the fusion ``rbcdd doors`` runs
+(:func:`rbcdd.doorlog.run_doors`): each frame gets the heading carried by odometry from the
+frames before it, and the **door map** (:mod:`app.doors`) shows the tracks once the pass ends.
+A frame shown after the pass has reached it is run with the heading the pass gave it, so the
+frame on screen and its cell in the strip agree.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from typing import Any
 import numpy as np
 import viser
 
+from app.doors import DoorMapPanel
 from app.markup import md_text
 from app.panels import set_value
 from app.sources import ScanSource
@@ -74,7 +79,8 @@ class LogSession:
     options : how the log was opened (the intrinsics of depth images on disk), for the strip's
         pass to open it again.
     fixed_frame : the frame the trajectory is in, or None when the log has no transforms.
-    trajectory : (n_frames, 3) camera positions in ``fixed_frame`` (NaN where unknown).
+    poses : (n_frames, 4, 4) the camera's body frame in ``fixed_frame`` at each frame (NaN
+        where unknown), or None.
     """
 
     log: RobotLog
@@ -84,22 +90,39 @@ class LogSession:
     n_frames: int
     options: dict[str, Any] = dataclasses.field(default_factory=dict)
     fixed_frame: str | None = None
-    trajectory: np.ndarray | None = None
+    poses: np.ndarray | None = None
+
+    @property
+    def trajectory(self) -> np.ndarray | None:
+        """(n_frames, 3) camera positions in ``fixed_frame`` (NaN where unknown), or None."""
+        return None if self.poses is None else self.poses[:, :3, 3]
 
     def query(self) -> FrameQuery:
         return FrameQuery(topic=self.topic)
 
-    def source(self, i: int) -> ScanSource:
-        """Frame ``i`` as a scan source."""
+    def source(self, i: int, heading_deg: float | None = None) -> ScanSource:
+        """Frame ``i`` as a scan source; ``heading_deg``: the heading carried by odometry to
+        it (the strip's pass), given to it as the pass gave it."""
 
         def load() -> Any:
             frame = self.log.frame(self.topic, i, self.query())
             if frame.scan is None:
                 raise ScanError(f"frame {i}: {frame.error}")
-            return frame.scan
+            if heading_deg is None or frame.scan.heading_deg is not None:
+                return frame.scan
+            from rbcdd.doorlog import PRIOR_SOURCE
 
+            note = f"heading {heading_deg:.1f}° carried by odometry from an earlier frame"
+            return dataclasses.replace(
+                frame.scan,
+                heading_deg=heading_deg,
+                heading_source=PRIOR_SOURCE,
+                notes=(*frame.scan.notes, note),
+            )
+
+        carried = "" if heading_deg is None else f":h{heading_deg:.4f}"
         return ScanSource(
-            key=f"{self.key}:{i}",
+            key=f"{self.key}:{i}{carried}",
             label=f"{self.label} #{i}",
             loader=load,
             path=self.log.path,
@@ -146,12 +169,12 @@ def open_session(path: Path, label: str | None = None, **options: Any) -> LogSes
     times = getattr(index, "times", None)
     if session.fixed_frame is not None and times is not None:
         first = log.frame(topic, 0)
-        traj = np.full((len(times), 3), np.nan)
+        poses = np.full((len(times), 4, 4), np.nan)
         for i, when in enumerate(times):
             T = session.pose(int(when), first.frame_id)
             if T is not None:
-                traj[i] = T[:3, 3]
-        session.trajectory = traj
+                poses[i] = T
+        session.poses = poses
     return session
 
 
@@ -223,27 +246,55 @@ def next_change(
 
 
 def _strip_pass(
-    path: str, options: dict[str, Any], topic: str, params: Params, out: Any, stop: Any
+    path: str,
+    options: dict[str, Any],
+    topic: str,
+    params: Params,
+    fixed: str | None,
+    out: Any,
+    stop: Any,
 ) -> None:
-    """The strip's pass over a log, in a process of its own: ``(index, verdict)`` for each
-    frame into ``out``, then ``None``; stops when ``stop`` is set."""
+    """The strip's pass over a log, in a process of its own: ``(index, verdict, carried
+    heading or None)`` for each frame into ``out``; with a fixed frame, the door map
+    ``("map", doc)`` after the last; then ``None``. Stops when ``stop`` is set."""
+    from rbcdd.doorlog import PRIOR_SOURCE, run_doors
     from rbcdd.io.logs import FrameQuery, open_log
     from rbcdd.pipeline import detect
+    from rbcdd.stream import FrameResult
+
+    def verdict(report: dict[str, Any] | None) -> int:
+        return FAILED if report is None else CLOSED if report["closed_door"] else NO_DOOR
+
+    def sent(r: FrameResult) -> None:
+        report = r.report
+        carried = None
+        if report is not None and report["heading_source"] == PRIOR_SOURCE:
+            carried = report["heading_given_deg"]
+        out.put((r.frame.index, verdict(report), carried))
 
     try:
         log = open_log(path, **options)
+        if fixed is not None:
+            run = run_doors(
+                log, FrameQuery(topic=topic), params, fixed=fixed, on_frame=sent, stop=stop.is_set
+            )
+            if not stop.is_set():
+                out.put(("map", run.door_map.to_json()))
+            if run.damage is not None:
+                out.put(("error", " ".join(str(run.damage).split())[:200]))
+            return
         for frame in log.frames(FrameQuery(topic=topic)):
             if stop.is_set():
                 return
             if frame.scan is None:
-                out.put((frame.index, FAILED))
+                out.put((frame.index, FAILED, None))
                 continue
             try:
                 closed = detect(frame.scan, params).decision.closed_door
             except Exception:
-                out.put((frame.index, FAILED))
+                out.put((frame.index, FAILED, None))
                 continue
-            out.put((frame.index, CLOSED if closed else NO_DOOR))
+            out.put((frame.index, CLOSED if closed else NO_DOOR, None))
     except Exception as exc:  # the log broke off: the frames before it are in
         out.put(("error", " ".join(str(exc).split())[:200]))
     finally:
@@ -271,6 +322,7 @@ class TimelineTab:
         self._load_source, self._params, self.server, self.tab = load_source, params, server, tab
         self.session: LogSession | None = None
         self.verdicts = np.zeros(0, dtype=np.int8)
+        self.carried: dict[int, float] = {}
         self.current = 0
         self.shown_verdict: int | None = None
         self._lock = threading.Lock()
@@ -296,6 +348,7 @@ class TimelineTab:
             changes = gui.add_button_group("change", ("◀ change", "change ▶"))
             self.play = gui.add_button("▶ play")
             self.rate = gui.add_slider("rate (frames/s)", 1.0, MAX_RATE_HZ, 1.0, 5.0)
+            self.doors = DoorMapPanel(server, self._set_slider)
         self.slider.on_update(lambda _: self._slid())
         steps.on_click(lambda e: self.step(-1 if e.target.value.startswith("◀") else 1))
         changes.on_click(lambda e: self.jump_change(-1 if e.target.value.startswith("◀") else 1))
@@ -313,6 +366,7 @@ class TimelineTab:
         with self._lock:
             old, self.session = self.session, session
             self.verdicts = np.zeros(session.n_frames, dtype=np.int8)
+            self.carried = {}
             self.current = 0
         if old is not None and old.key != session.key:
             old.log.close()
@@ -337,7 +391,8 @@ class TimelineTab:
         with self._lock:
             self.current = i
             self._strip_dirty = True
-        self._load_source(session.source(i))
+            heading = self.carried.get(i)
+        self._load_source(session.source(i, heading))
 
     def _slid(self) -> None:
         i = int(self.slider.value)
@@ -425,13 +480,18 @@ class TimelineTab:
             return
         with self._lock:
             self.verdicts[:] = NOT_RUN
+            self.carried = {}
             self._strip_dirty = True
+        self.doors.reset(
+            "door map: once the strip's pass ends"
+            if session.fixed_frame
+            else "no door map: the log has no transforms (map or odom)"
+        )
         ctx = multiprocessing.get_context("spawn")
         out, stop = ctx.Queue(), ctx.Event()
+        args = (str(session.log.path), session.options, session.topic, self._params())
         proc = ctx.Process(
-            target=_strip_pass,
-            args=(str(session.log.path), session.options, session.topic, self._params(), out, stop),
-            daemon=True,
+            target=_strip_pass, args=(*args, session.fixed_frame, out, stop), daemon=True
         )
         proc.start()
         reader = threading.Thread(target=self._collect, args=(out, proc), daemon=True)
@@ -452,12 +512,21 @@ class TimelineTab:
             if item[0] == "error":
                 self.progress_md.content = f"⚠ the strip's pass stopped: {md_text(item[1])}"
                 continue
-            i, v = item
+            if item[0] == "map":
+                with self._lock:
+                    if self._pass is None or self._pass[0] is not proc:
+                        return
+                    self.doors.set_tracks(item[1])
+                    self._strip_dirty = True
+                continue
+            i, v, heading = item
             with self._lock:
                 if self._pass is None or self._pass[0] is not proc:
                     return  # superseded by a newer pass
                 if 0 <= i < len(self.verdicts):
                     self.verdicts[i] = v
+                    if heading is not None:
+                        self.carried[i] = float(heading)
                 self._strip_dirty = True
             done += 1
         with self._lock:
@@ -473,10 +542,16 @@ class TimelineTab:
                 if not self._strip_dirty or self.session is None:
                     continue
                 self._strip_dirty = False
-                verdicts, current = self.verdicts.copy(), self.current
+                verdicts, current, session = self.verdicts.copy(), self.current, self.session
             done = int(np.count_nonzero(verdicts != NOT_RUN))
             with contextlib.suppress(Exception):
                 self.strip.figure = strip_figure(verdicts, current)
+                if session.poses is not None:
+                    pose = session.poses[current] if current < len(session.poses) else None
+                    known = pose is not None and bool(np.isfinite(pose).all())
+                    self.doors.draw(
+                        session.fixed_frame, session.trajectory, pose if known else None
+                    )
                 if done < len(verdicts):
                     self.progress_md.content = f"strip: {done} of {len(verdicts)} frames…"
 

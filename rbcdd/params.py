@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
@@ -327,6 +328,38 @@ STAGE_PARAMS: dict[str, type[_Validated]] = {
 
 
 @dataclass(frozen=True)
+class TrackParams(_Validated):
+    """How detections are associated into door tracks, and when a track is in a frame's view."""
+
+    section: ClassVar[str] = "tracks"
+    along_m: float = _num(
+        0.35,
+        0.05,
+        2.0,
+        "m",
+        "largest distance along the wall between a detection and a track",
+        0.05,
+    )
+    across_m: float = _num(
+        0.25, 0.02, 1.0, "m", "largest distance across the wall (along its normal)", 0.01
+    )
+    angle_deg: float = _num(
+        20.0, 1.0, 90.0, "deg", "largest angle between a detection's normal and a track's", 1.0
+    )
+    max_range_m: float = _num(
+        5.0, 0.5, 20.0, "m", "a track further than this from the camera is not in its view", 0.1
+    )
+    occlusion_m: float = _num(
+        0.4, 0.05, 5.0, "m", "returns this much nearer than a track hide it from a frame", 0.05
+    )
+
+
+DOOR_PARAMS: dict[str, type[_Validated]] = {"tracks": TrackParams}
+"""The sections a parameter file may hold beside the pipeline's: ``rbcdd doors`` (and ``rbcdd
+eval`` on drives) reads them; the pipeline ignores them, once checked."""
+
+
+@dataclass(frozen=True)
 class Params:
     """All parameters of the pipeline, one frozen section per stage."""
 
@@ -395,19 +428,24 @@ class Params:
 
     def to_toml(self) -> str:
         """TOML text that :func:`load_params` reads back to an equal object."""
-        lines: list[str] = []
-        for section, values in self.to_dict().items():
-            lines.append(f"[{section}]")
-            for key, value in values.items():
-                if isinstance(value, bool):
-                    text = "true" if value else "false"
-                elif isinstance(value, str):
-                    text = f'"{value}"'
-                else:
-                    text = repr(value)
-                lines.append(f"{key} = {text}")
-            lines.append("")
-        return "\n".join(lines)
+        return tables_toml(self.to_dict())
+
+
+def tables_toml(tables: dict[str, dict[str, Any]]) -> str:
+    """TOML text of ``{section: {key: value}}``."""
+    lines: list[str] = []
+    for section, values in tables.items():
+        lines.append(f"[{section}]")
+        for key, value in values.items():
+            if isinstance(value, bool):
+                text = "true" if value else "false"
+            elif isinstance(value, str):
+                text = f'"{value}"'
+            else:
+                text = repr(value)
+            lines.append(f"{key} = {text}")
+        lines.append("")
+    return "\n".join(lines)
 
 
 def field_specs(section: str) -> list[dataclasses.Field[Any]]:
@@ -428,19 +466,58 @@ def parse_params_toml(text: str, source: str = "<toml>") -> Params:
         parser can follow, a number too long to read, or a field that is unknown, of the
         wrong type or out of range.
     """
+    return params_and_tracks(toml_tables(text, source), source)[0]
+
+
+def toml_tables(text: str, source: str = "<toml>") -> dict[str, Any]:
+    """The tables of a parameter file's TOML text.
+
+    Raises
+    ------
+    ParamError : as :func:`parse_params_toml` says, for the text itself.
+    """
     if len(text) > MAX_PARAMS_BYTES:
         raise ParamError(
             f"{source}: {len(text)} characters; a parameter file is at most "
             f"{MAX_PARAMS_BYTES // 1024} kB"
         )
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ParamError(f"{source}: not valid TOML: {exc}") from None
     except RecursionError:
         raise ParamError(f"{source}: not valid TOML: nested too deeply") from None
     except ValueError:  # an integer of thousands of digits, beyond Python's conversion limit
         raise ParamError(f"{source}: holds a number too long to read") from None
+
+
+def params_and_tracks(data: dict[str, Any], source: str = "<toml>") -> tuple[Params, TrackParams]:
+    """The pipeline's parameters and the door tracks' (its ``[tracks]`` table, or the
+    defaults) from a parameter file's tables, the errors naming ``source``.
+
+    Raises
+    ------
+    ParamError : a section, key, type or value the parameters do not have or allow.
+    """
+    data = dict(data)
+    table = data.pop(TrackParams.section, {})
+    if not isinstance(table, dict):
+        raise ParamError(f"{source}: [tracks] must be a table of key = value")
+    known = {f.name for f in dataclasses.fields(TrackParams)}
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise ParamError(
+            f"{source}: unknown parameter tracks.{unknown[0]}; known: {', '.join(sorted(known))}"
+        )
+    try:
+        tracks = TrackParams(**table)
+    except (TypeError, ParamError) as exc:
+        raise ParamError(f"{source}: {exc}") from None
+    return params_from_dict(data, source), tracks
+
+
+def params_from_dict(data: dict[str, Any], source: str = "<toml>") -> Params:
+    """:meth:`Params.from_dict`, its errors naming ``source``."""
     try:
         return Params.from_dict(data)
     except TypeError as exc:  # a wrong-typed value that dataclass construction rejects
@@ -456,6 +533,29 @@ def load_params(path: str | Path) -> Params:
     ------
     ParamError : the file cannot be read, is too large, or is not a valid parameter file.
     """
+    return parse_params_toml(read_params_file(path), str(path))
+
+
+def load_params_and_tracks(path: str | Path | None) -> tuple[Params, TrackParams]:
+    """The pipeline's parameters and the door tracks' from one parameter file (or the
+    defaults of both, for None).
+
+    Raises
+    ------
+    ParamError : as :func:`load_params` says, for either part.
+    """
+    if path is None:
+        return Params(), TrackParams()
+    return params_and_tracks(toml_tables(read_params_file(path), str(path)), str(path))
+
+
+def read_params_file(path: str | Path) -> str:
+    """A parameter file's text.
+
+    Raises
+    ------
+    ParamError : the file cannot be read, is too large or is not UTF-8 text.
+    """
     p = Path(path)
     try:
         size = p.stat().st_size
@@ -468,14 +568,15 @@ def load_params(path: str | Path) -> Params:
         raise ParamError(f"{p}: cannot read parameters: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
         raise ParamError(f"{p}: not a UTF-8 text file") from None
-    return parse_params_toml(text, str(p))
+    return text
 
 
-def reference_markdown() -> str:
+def reference_markdown(sections: Mapping[str, type[_Validated]] | None = None) -> str:
     """Every parameter as markdown, a table per section: the key, its default, unit, range or
-    choices, and what it does (``rbcdd params --markdown``; ``docs/method.md`` holds it)."""
+    choices, and what it does (``rbcdd params --markdown``; ``docs/method.md`` holds it).
+    ``sections``: which (the pipeline's, :data:`STAGE_PARAMS`, by default)."""
     out: list[str] = []
-    for section, klass in STAGE_PARAMS.items():
+    for section, klass in (STAGE_PARAMS if sections is None else sections).items():
         doc = (klass.__doc__ or "").strip().replace("``", "`")
         out += [f"### `[{section}]`", "", doc, ""]
         out += ["| key | default | unit | range | what it does |", "|---|---|---|---|---|"]

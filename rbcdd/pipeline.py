@@ -157,11 +157,15 @@ def to_json(result: PipelineResult, file: str | None = None) -> dict[str, Any]:
     """The ``rbcdd detect --json`` object of ``docs/conventions.md``."""
     d = result.decision
     doors = []
+    normals = {p.id: p.normal for p in result.planes.planes}
     for c in d.doors:
         center = aligned_to_source(result, c.center_aligned)
+        # a direction, not a point: the rotation alone (the frame's origin is the sensor's)
+        normal = aligned_to_source(result, normals[c.plane_id])
         doors.append(
             {
                 "center_sensor": [round(float(v), 4) for v in center],
+                "normal_sensor": [round(float(v), 4) for v in normal],
                 "width_m": round(c.width_m, 4),
                 "height_m": round(c.height_m, 4),
                 "clipped": {s: bool(c.clipped.get(s, False)) for s in SIDES},

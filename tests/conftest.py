@@ -31,3 +31,12 @@ def browser() -> Iterator[Any]:
         b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         yield b
         b.close()
+
+
+@pytest.fixture(scope="session")
+def door_drive_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The short drive of ``logs.door_drive`` (two closed doors and a half-open one), made once
+    for every test that runs the detector over a whole drive."""
+    from logs import door_drive
+
+    return door_drive(tmp_path_factory.mktemp("door_drive"))

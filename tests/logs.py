@@ -59,3 +59,13 @@ def hand_bag(path: Path, topics: dict[str, str], n: int = 3) -> Path:
                     msg = depth_image(pts[..., 2], "16UC1", OPTICAL_FRAME, stamp, ts)
                 w.write(conn, stamp + 5_000_000, ts.serialize_cdr(msg, msgtype))
     return path
+
+
+def door_drive(tmp: Path, depth: str = "image") -> Path:
+    """A short drive past a closed door, a half-open one and a closed one, its odometry
+    drifting by 5° in yaw over the run, with a full 640 x 480 camera at 2 Hz (26 frames), so
+    the detector sees each door from about ten positions."""
+    drive = random_drive(
+        11, 3, camera_rate_hz=2.0, odom_drift_deg=5.0, states=("closed", "half_open", "closed")
+    )
+    return write_drive(tmp / "doors", drive, fmt="ros1", depth=depth)

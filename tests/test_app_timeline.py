@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from app.main import AppHandle, serve
+from app.panels import set_value
 from app.timeline import CLOSED, NO_DOOR, NOT_RUN, next_change, strip_figure
 from rbcdd.synth.drive import random_drive
 from rbcdd.synth.record import write_drive
@@ -94,6 +95,32 @@ def test_the_strip_fills_and_change_jumps_to_where_the_verdict_changes(app: AppH
     assert app.app.wait_idle(60) and tl.current == first_other - 1
 
 
+def test_the_door_map_shows_the_tracks_and_a_track_jumps_to_its_best_frame(
+    app: AppHandle,
+) -> None:
+    from app.doors import map_figure, track_label
+
+    strip_done(app)
+    tl = app.app.timeline
+    deadline = time.monotonic() + 30
+    while not tl.doors.tracks and time.monotonic() < deadline:
+        time.sleep(0.2)
+    (track,) = [t for t in tl.doors.tracks if t["state"] == "closed"]
+    assert "1 closed" in tl.doors.status.content
+    assert track_label(track) in tl.doors.pick.options
+    assert set(tl.carried) <= set(range(N_FRAMES))
+    assert tl.carried, "the pass carried the heading by odometry to later frames"
+    fig = map_figure("map", tl.session.trajectory, None, tl.doors.tracks)
+    names = [d.name for d in fig.data]
+    assert names[0] == "trajectory" and f"#{track['id']}" in names
+    set_value(tl.doors.pick, track_label(track))
+    assert app.app.wait_idle(60)
+    assert tl.current == track["best_frame"]
+    shown = app.app.shown
+    assert shown is not None and shown.result.decision.closed_door
+    assert shown.result.align.heading_source == "odometry" or tl.current not in tl.carried
+
+
 def test_a_parameter_change_reruns_the_frame_and_the_strip(app: AppHandle) -> None:
     strip_done(app)
     tl = app.app.timeline
@@ -114,7 +141,7 @@ def test_a_parameter_change_reruns_the_frame_and_the_strip(app: AppHandle) -> No
 @pytest.mark.browser
 @pytest.mark.slow
 def test_scrubbing_a_bag_in_the_browser(browser: Any, app: AppHandle) -> None:
-    from test_app_browser import headline, open_tab, wait_text
+    from test_app_browser import control, headline, open_tab, wait_text
 
     page = browser.new_page(viewport={"width": 1280, "height": 800})
     page.set_default_timeout(45_000)
@@ -135,5 +162,15 @@ def test_scrubbing_a_bag_in_the_browser(browser: Any, app: AppHandle) -> None:
         assert f"Verdict: {word}" in after and after != first
         page.get_by_role("button", name="◀ prev").click()
         shows_frame(page, target - 1)
+        # the door map: its closed track, chosen in the dropdown, shows its best frame
+        from app.doors import track_label
+
+        wait_text(page, "door map: 1 track")
+        (track,) = [t for t in app.app.timeline.doors.tracks if t["state"] == "closed"]
+        control(page, "door track").click()
+        page.get_by_role("option", name=track_label(track), exact=True).click()
+        shows_frame(page, track["best_frame"])
+        assert "Verdict: CLOSED DOOR" in headline(page)
+        assert page.locator(".js-plotly-plot").count() >= 2, "the strip and the door map"
     finally:
         page.close()

@@ -18,8 +18,8 @@ def test_every_subcommand_has_its_module() -> None:
     parser = build_parser()
     sub = next(a for a in parser._actions if a.dest == "command")
     names = set(sub.choices)  # type: ignore[arg-type]
-    assert names == {"detect", "info", "generate", "eval", "sweep", "params", "app"}
-    modules = ("detect", "info", "generate", "evaluate", "sweep", "params", "app")
+    assert names == {"detect", "doors", "info", "generate", "eval", "sweep", "params", "app"}
+    modules = ("detect", "doors", "info", "generate", "evaluate", "sweep", "params", "app")
     assert {m.__name__ for m in COMMANDS} == {f"rbcdd.cli.{m}" for m in modules}
 
 
@@ -51,9 +51,16 @@ def test_python_m_rbcdd_cli_is_the_command() -> None:
 def test_params_prints_a_file_that_reads_back_and_the_reference(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    from rbcdd.params import Params, parse_params_toml, reference_markdown
+    from rbcdd.params import (
+        DOOR_PARAMS,
+        Params,
+        TrackParams,
+        params_and_tracks,
+        reference_markdown,
+        toml_tables,
+    )
 
     assert main(["params"]) == 0
-    assert parse_params_toml(capsys.readouterr().out) == Params()
+    assert params_and_tracks(toml_tables(capsys.readouterr().out)) == (Params(), TrackParams())
     assert main(["params", "--markdown"]) == 0
-    assert capsys.readouterr().out == reference_markdown()
+    assert capsys.readouterr().out == reference_markdown() + "\n" + reference_markdown(DOOR_PARAMS)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from rbcdd.params import reference_markdown
+from rbcdd.params import DOOR_PARAMS, reference_markdown
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCES = sorted(p for d in ("rbcdd", "app", "benchmarks") for p in (ROOT / d).rglob("*.py"))
@@ -70,6 +70,8 @@ def test_nothing_cites_files_outside_the_repository() -> None:
 def test_the_docs_parameter_reference_is_the_codes() -> None:
     method = (ROOT / "docs" / "method.md").read_text(encoding="utf-8")
     assert reference_markdown() in method, "regenerate it: rbcdd params --markdown"
+    logs = (ROOT / "docs" / "logs.md").read_text(encoding="utf-8")
+    assert reference_markdown(DOOR_PARAMS) in logs, "regenerate it: rbcdd params --markdown"
 
 
 def test_the_readme_is_a_users_page() -> None:

@@ -1,6 +1,7 @@
 """The ``rbcdd`` command line, one module per subcommand.
 
-``detect`` (:mod:`rbcdd.cli.detect`, with robot logs in :mod:`rbcdd.cli.logs`), ``info``
+``detect`` (:mod:`rbcdd.cli.detect`, with robot logs in :mod:`rbcdd.cli.logs`), ``doors``
+(:mod:`rbcdd.cli.doors`), ``info``
 (:mod:`rbcdd.cli.info`), ``generate`` (:mod:`rbcdd.cli.generate`), ``eval``
 (:mod:`rbcdd.cli.evaluate`), ``sweep`` (:mod:`rbcdd.cli.sweep`), ``params``
 (:mod:`rbcdd.cli.params`) and ``app`` (:mod:`rbcdd.cli.app`); each module adds its parser
@@ -17,10 +18,10 @@ import sys
 from collections.abc import Sequence
 
 from rbcdd import __version__
-from rbcdd.cli import app, detect, evaluate, generate, info, params, sweep
+from rbcdd.cli import app, detect, doors, evaluate, generate, info, params, sweep
 from rbcdd.errors import RbcddError
 
-COMMANDS = (detect, info, generate, evaluate, sweep, params, app)
+COMMANDS = (detect, doors, info, generate, evaluate, sweep, params, app)
 """The subcommands' modules, in the order ``rbcdd --help`` lists them."""
 
 

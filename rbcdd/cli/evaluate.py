@@ -48,7 +48,10 @@ def _check_image_suffix(path: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from rbcdd.eval import EvaluationInterrupted, evaluate, format_report, plot_heatmap
+    from rbcdd.eval.drives import find_drives
 
+    if not args.protocol and (drives := find_drives(args.paths)):
+        return run_drives(args, drives)
     params = params_from(args)
     executor = executor_args(args)
     check_writable(args.out, "--out")
@@ -81,3 +84,31 @@ def run(args: argparse.Namespace) -> int:
         except OSError as exc:
             raise RbcddError(f"{args.plot}: cannot write the plot: {exc.strerror or exc}") from None
     return report_failures(report.records)
+
+
+def run_drives(args: argparse.Namespace, drives: list[Path]) -> int:
+    """``rbcdd eval`` on simulated drives: door tracks and frame verdicts against their truth."""
+    from rbcdd.eval.drives import evaluate_drives, format_drives
+    from rbcdd.params import load_params_and_tracks
+
+    if args.dask or args.plot:
+        raise RbcddError("drives are scored on local workers (--workers), with no --plot")
+    params, tracks = load_params_and_tracks(args.params)
+    executor_args(args)
+    check_writable(args.out, "--out")
+    report = evaluate_drives(
+        drives, params, tracks, args.workers, ProgressBar("eval", unit="frames")
+    )
+    print(format_drives(report), flush=True)
+    if args.out:
+        write_json(args.out, report)
+    failed = False
+    for d in report["drives"]:
+        for mode, why in d.get("damage", {}).items():
+            print(f"rbcdd: {d['drive']}: {why} ({mode} heading)", file=sys.stderr)
+            failed = True
+        lost = sum(f["failed"] for f in d["frames"].values())
+        if lost:
+            print(f"rbcdd: {d['drive']}: {lost} frames failed", file=sys.stderr)
+            failed = True
+    return 2 if failed else 0

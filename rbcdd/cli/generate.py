@@ -83,7 +83,7 @@ def run_drive(args: argparse.Namespace) -> int:
         fmt=args.format,
         depth=depth,
         frames=args.frames,
-        progress=ProgressBar("generate"),
+        progress=ProgressBar("generate", unit="frames"),
     )
     states = ", ".join(m.state for m in drive.modules)
     print(f"Wrote {path} ({min(total, len(drive.camera_times_s()))} frames; modules: {states})")

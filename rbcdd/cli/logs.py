@@ -93,7 +93,7 @@ def run_log(path: Path, args: argparse.Namespace, params: Params) -> bool:
         topic = log.depth_topic(query.topic)
         query = FrameQuery(**{**query.__dict__, "topic": topic})
         total = log.frame_count(topic)
-        progress = ProgressBar("frames") if sys.stderr.isatty() else None
+        progress = ProgressBar("frames", unit="frames") if sys.stderr.isatty() else None
         results = detect_frames(log.frames(query), params, str(path), args.workers)
         for done, r in enumerate(results, start=1):
             if progress is not None:

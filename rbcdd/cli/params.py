@@ -1,12 +1,14 @@
 """``rbcdd params [--markdown]``: the default parameters as a TOML file to start from (what
-``--params`` and the debugger's "Load params" read), or as the reference tables of
-``docs/method.md``."""
+``--params`` and the debugger's "Load params" read: the pipeline's sections, and the
+``[tracks]`` table of ``rbcdd doors``), or as the reference tables of ``docs/method.md`` and
+``docs/logs.md``."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
-from rbcdd.params import Params, reference_markdown
+from rbcdd.params import DOOR_PARAMS, Params, TrackParams, reference_markdown, tables_toml
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -21,5 +23,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    print(reference_markdown() if args.markdown else Params().to_toml(), end="", flush=True)
+    if args.markdown:
+        text = reference_markdown() + "\n" + reference_markdown(DOOR_PARAMS)
+    else:
+        doors = {TrackParams.section: dataclasses.asdict(TrackParams())}
+        text = Params().to_toml() + "\n" + tables_toml(doors)
+    print(text, end="", flush=True)
     return 0

@@ -18,6 +18,7 @@ class ProgressBar:
     Parameters
     ----------
     label : what is being counted ("eval", "generate").
+    unit : what each item is, for the rate ("scans", "frames").
     stream : where to write; default ``sys.stderr``.
     step : fraction of the total between lines when the stream is not a terminal.
     min_interval_s : least time between redraws on a terminal, seconds.
@@ -27,10 +28,12 @@ class ProgressBar:
         self,
         label: str,
         stream: IO[str] | None = None,
+        unit: str = "scans",
         step: float = 0.05,
         min_interval_s: float = 0.1,
     ) -> None:
         self.label = label
+        self.unit = unit
         self.stream = stream if stream is not None else sys.stderr
         isatty = getattr(self.stream, "isatty", None)
         self.tty = bool(isatty()) if callable(isatty) else False
@@ -46,7 +49,7 @@ class ProgressBar:
         rate = done / elapsed if elapsed > 0 else 0.0
         eta = (total - done) / rate if rate > 0 else math.nan
         eta_s = "" if math.isnan(eta) or done >= total else f", ETA {_clock(eta)}"
-        return f"{done}/{total} ({100 * done / total:.0f}%), {rate:.2f} scans/s{eta_s}"
+        return f"{done}/{total} ({100 * done / total:.0f}%), {rate:.2f} {self.unit}/s{eta_s}"
 
     def __call__(self, done: int, total: int) -> None:
         """Report that ``done`` of ``total`` items are finished."""

@@ -99,9 +99,13 @@ def validate_points(xyz: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
         raise ScanError(
             f"scan has only {n_valid} valid points; at least {MIN_VALID_POINTS} are needed"
         )
-    # the median range of a regular sample is as telling as that of every point, and cheaper
-    valid = out[~np.isnan(out[:, 0])]
-    sample = valid[:: max(1, len(valid) // 20000)].astype(np.float64)
+    # the median range of a regular sample is as telling as that of every point, and cheaper:
+    # a stride over every point (no copy of the valid ones), or the valid ones when few
+    sample = out[:: max(1, len(out) // 20000)]
+    sample = sample[~np.isnan(sample[:, 0])]
+    if len(sample) < min(n_valid, 1000):
+        sample = out[~np.isnan(out[:, 0])]
+    sample = sample.astype(np.float64)
     with np.errstate(over="ignore"):  # ranges beyond 1e154 m overflow; refused below anyway
         median = float(np.median(np.linalg.norm(sample, axis=1)))
     if MILLIMETRE_MEDIAN_RANGE < median < 1.0e5:
