@@ -58,6 +58,7 @@ bench: install browser-deps
 	$(BIN)/python -m benchmarks.app_latency
 	$(BIN)/python -m benchmarks.app_load
 	$(BIN)/python -m benchmarks.generalize
+	$(BIN)/python -m benchmarks.logs
 
 # the debugger's screenshots in docs/images (the README and docs/debugger.md show them)
 screenshots: install browser-deps

@@ -14,7 +14,13 @@ records a simulated drive (``rbcdd.synth.record``) as a ROS1 bag of organized 64
   moving its doors into the fixed frame and associating them, and the end's count of the
   frames in view, divided over the frames;
 - **peak memory** of ``rbcdd detect --json`` streaming a bag of ``--big-gb`` GB (the drive's
-  frames repeated to that size), as the largest resident set of the process.
+  frames repeated to that size), as the largest resident set of the process;
+- **the debugger** (skipped with ``--no-browser``): the bag opened in ``rbcdd app`` in headless
+  chromium, the Timeline tab's frame slider stepped with the arrow keys, each step timed from
+  the key's event to the first animation frame after the headline names the new frame (as
+  ``benchmarks.app_latency`` times a control change): a step to a frame not shown before
+  ("uncached": read, decoded and run through every stage), then back and forth to frames just
+  shown ("cached": their stages kept), ``--steps`` times.
 """
 
 from __future__ import annotations
@@ -153,10 +159,65 @@ def peak_memory_mb(bag: Path) -> tuple[float, float]:
     return peak / 1024.0, wall
 
 
+def app_steps(bag: Path, steps: int) -> tuple[list[float], list[float]]:
+    """Milliseconds from an arrow key on the frame slider to the frame on screen, to frames
+    not shown before and to frames just shown."""
+    from playwright.sync_api import sync_playwright
+
+    from app.main import serve
+    from benchmarks.app_latency import (
+        _INSTRUMENT,
+        _RESET,
+        CHROMIUM,
+        CHROMIUM_ARGS,
+        _collect,
+        _settle,
+        _slider,
+    )
+
+    handle = serve(str(bag), port=0, block=False)
+    fresh: list[float] = []
+    cached: list[float] = []
+    try:
+        tl = handle.app.timeline
+        deadline = time.monotonic() + 300
+        while not tl.strip_complete() and time.monotonic() < deadline:  # the pass is done
+            time.sleep(0.5)
+        with sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+            page = browser.new_page(viewport={"width": 1280, "height": 800})
+            page.set_default_timeout(60_000)
+            page.goto(handle.url)
+            page.locator("h3", has_text="Verdict:").first.wait_for()
+            handle.app.wait_idle(60)
+            page.get_by_role("tab", name="Timeline").click()
+            _settle(page)
+            page.evaluate(_INSTRUMENT)
+            thumb, _ = _slider(page, "frame")
+            # k -> k+1 (not shown before), back to k and on to k+1 again (both just shown)
+            for k in range(steps):
+                for key, out, i in (
+                    ("ArrowRight", fresh, k + 1),
+                    ("ArrowLeft", cached, k),
+                    ("ArrowRight", cached, k + 1),
+                ):
+                    thumb.focus()
+                    page.evaluate(_RESET)
+                    thumb.press(key)
+                    out.append(_collect(page, handle, f"{bag.name} #{i} ", "edit").screen_ms)
+                    page.wait_for_timeout(300)
+            browser.close()
+    finally:
+        handle.stop()
+    return fresh, cached
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=60, help="frames of the drive (60)")
     parser.add_argument("--big-gb", type=float, default=3.0, help="size of the big bag (3)")
+    parser.add_argument("--steps", type=int, default=10, help="slider steps in the app (10)")
+    parser.add_argument("--no-browser", action="store_true", help="skip the debugger's part")
     parser.add_argument("--one-core", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.one_core:  # the child: per-frame times on one core
@@ -182,6 +243,7 @@ def main(argv: list[str] | None = None) -> int:
         per = {k: float(v) for k, v in (kv.split("=") for kv in child.stdout.split())}
         one, two = rate(bag, 1), rate(bag, 2)
         fuse_ms, tracks = fusion(bag)
+        fresh, cached = ([], []) if args.no_browser else app_steps(bag, args.steps)
         big, n_big = big_bag(bag, Path(tmp) / "big.bag", args.big_gb)
         peak, wall = peak_memory_mb(big)
         big_gb = big.stat().st_size / 1e9
@@ -198,6 +260,15 @@ def main(argv: list[str] | None = None) -> int:
         f"| peak memory streaming a {big_gb:.2f} GB bag ({n_big} frames, {wall:.0f} s) "
         f"| {peak:.0f} MB | < 1024 MB |"
     )
+    if fresh:
+        print(
+            f"| debugger: a frame not shown before, on screen after an arrow key "
+            f"({len(fresh)} steps) | {statistics.median(fresh):.0f} ms | < 400 ms |"
+        )
+        print(
+            f"| debugger: a frame just shown, on screen after an arrow key "
+            f"({len(cached)} steps) | {statistics.median(cached):.0f} ms | < 150 ms |"
+        )
     return 0
 
 

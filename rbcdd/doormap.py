@@ -14,10 +14,10 @@ whatever the verdict, before and after it was first seen: a door in view that th
 not find counts against ``closed``. A door never detected makes no track.
 
 The heading carried by odometry (:class:`HeadingPrior`): the odometry's yaw is relative to where
-it started and says nothing of the walls, but its change between two frames is the robot's
-turn; the wall orientation the detector found in an earlier frame, turned by that change, is
-the prior for the next frame (given to the detector as its heading, which it treats as a prior
-and checks against the scan's own walls).
+it started and says nothing of the walls, but in its frame the walls keep one orientation; the
+orientation that the earlier frames' headings, confirmed on their own walls, agree on, turned
+by the camera's yaw, is the prior for the next frame (given to the detector as its heading,
+which it refines on the scan's own walls).
 """
 
 from __future__ import annotations
@@ -94,34 +94,51 @@ class DoorTrack:
     id: int
     seen: list[Detection] = field(default_factory=list)
     frames_in_view: int = 0
+    _sides: dict[str, list[np.ndarray]] = field(
+        default_factory=lambda: {"left": [], "right": []}, repr=False
+    )
+    _cached: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+
+    def add(self, d: Detection) -> None:
+        """One more detection of this door."""
+        self.seen.append(d)
+        for side, clipped in (("left", d.clipped_left), ("right", d.clipped_right)):
+            if not clipped:
+                self._sides[side].append(d.edge(side))
+        self._cached.clear()
 
     def _edges(self, side: str) -> np.ndarray:
         """(n, 3) the ``side`` edges of the detections that saw that edge."""
-        flag = "clipped_left" if side == "left" else "clipped_right"
-        return np.asarray([d.edge(side) for d in self.seen if not getattr(d, flag)]).reshape(-1, 3)
+        return np.asarray(self._sides[side]).reshape(-1, 3)
 
     @property
     def measured(self) -> bool:
         """Whether both edges of its width were seen (in one frame or in different frames)."""
-        return len(self._edges("left")) > 0 and len(self._edges("right")) > 0
+        return bool(self._sides["left"]) and bool(self._sides["right"])
 
     @property
     def position(self) -> np.ndarray:
         """(3,) the door's centre, metres: midway between its fused edges when both were seen,
         else the median of the detections' centres."""
-        centres = np.asarray([d.centre for d in self.seen])
-        if not self.measured:
-            return np.median(centres, axis=0)
-        mid = (np.median(self._edges("left"), axis=0) + np.median(self._edges("right"), axis=0)) / 2
-        mid[2] = float(np.median(centres[:, 2]))
-        return mid
+        if "position" not in self._cached:
+            centres = np.asarray([d.centre for d in self.seen])
+            if not self.measured:
+                mid = np.median(centres, axis=0)
+            else:
+                left, right = self._edges("left"), self._edges("right")
+                mid = (np.median(left, axis=0) + np.median(right, axis=0)) / 2
+                mid[2] = float(np.median(centres[:, 2]))
+            self._cached["position"] = mid
+        return self._cached["position"]
 
     @property
     def normal(self) -> np.ndarray:
         """(3,) the mean of the detections' normals, horizontal and unit."""
-        n = np.mean(np.asarray([d.normal for d in self.seen]), axis=0)
-        n[2] = 0.0
-        return n / max(float(np.linalg.norm(n)), 1e-9)
+        if "normal" not in self._cached:
+            n = np.mean(np.asarray([d.normal for d in self.seen]), axis=0)
+            n[2] = 0.0
+            self._cached["normal"] = n / max(float(np.linalg.norm(n)), 1e-9)
+        return self._cached["normal"]
 
     def width(self) -> tuple[float, float]:
         """The door's width and its spread (one standard deviation), metres: between its fused
@@ -158,9 +175,6 @@ class DoorTrack:
     def best_frame(self) -> int:
         """The frame with the largest share of the leaf in view (the first of equals)."""
         return max(self.seen, key=lambda d: d.share).frame
-
-    def add(self, d: Detection) -> None:
-        self.seen.append(d)
 
     def to_json(self, frame_id: str) -> dict[str, Any]:
         """The track as ``rbcdd doors --json`` lists it."""
@@ -287,7 +301,8 @@ class DoorMap:
     def _matches(self, track: DoorTrack, d: Detection) -> float | None:
         """How far ``d`` is from ``track`` (along the wall, metres) when it belongs to it."""
         n = track.normal
-        if math.degrees(math.acos(min(1.0, float(n @ d.normal)))) > self.params.angle_deg:
+        cos = max(-1.0, min(1.0, float(n @ d.normal)))
+        if math.degrees(math.acos(cos)) > self.params.angle_deg:
             return None
         gap = d.centre - track.position
         across = abs(float(gap @ n))
