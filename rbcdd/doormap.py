@@ -400,8 +400,14 @@ class HeadingPrior:
 
 
 def confirmed(report: Mapping[str, Any]) -> bool:
-    """Whether a frame's heading was confirmed on a wall of its own scan: estimated from its
-    dominant wall, or given and refined on one."""
-    if report.get("heading_source") == "estimated":
+    """Whether a frame's heading was found on a wall of its own scan: estimated from its walls,
+    or given and refined on one (``heading_choice`` "refined" or "estimated", not "given"),
+    and not the 0° of a scan without vertical planes."""
+    choice = report.get("heading_choice")
+    if choice is not None:
+        if choice == "given":
+            return False
+        return "no vertical planes" not in str(report.get("heading_reason", ""))
+    if report.get("heading_source") == "estimated":  # reports without heading_choice
         return not any("no vertical planes" in n for n in report.get("notes", ()))
     return float(report.get("heading_refinement_deg") or 0.0) != 0.0

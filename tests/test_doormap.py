@@ -238,6 +238,16 @@ def test_a_heading_is_confirmed_only_on_a_wall_of_the_scan() -> None:
     )
     assert confirmed({"heading_source": "odometry", "heading_refinement_deg": 0.4})
     assert not confirmed({"heading_source": "odometry", "heading_refinement_deg": 0.0})
+    # the detector's own word on it, when its report has one
+    assert confirmed({"heading_choice": "refined", "heading_source": "odometry"})
+    assert confirmed({"heading_choice": "estimated", "heading_source": "odometry"})
+    assert not confirmed({"heading_choice": "given", "heading_refinement_deg": 0.0})
+    assert not confirmed(
+        {
+            "heading_choice": "estimated",
+            "heading_reason": "no heading given and no vertical planes in view: 0°",
+        }
+    )
 
 
 def test_door_params_come_from_the_tracks_table_of_the_parameter_file(tmp_path: Path) -> None:
