@@ -74,7 +74,10 @@ def test_eval_folder_prints_tables_and_writes_json_and_plot(
         "format", "partial", "scans_planned", "source", "executor", "wall_time_s", "scans_per_s",
         "params", "counts",
         "accuracy", "precision", "recall", "detection", "table2", "detection_by_leaf_seen",
-        "table2_leaf_seen", "false_positive", "false_positive_rates", "center_error_m",
+        "table2_leaf_seen", "detection_by_distance_band", "detection_by_sensor_height",
+        "detection_by_heading_error", "detection_leaf_in_view", "false_positive",
+        "false_positive_by_sensor_height", "false_positive_niches",
+        "false_positive_rates", "center_error_m",
         "size_error_m", "timings_ms", "wrong", "failed", "records",
     ]  # fmt: skip
     # the written sidecars carry how much leaf came back, and the report uses it
@@ -423,3 +426,26 @@ def test_ctrl_c_during_eval_keeps_what_finished(tmp_path: Path) -> None:
     assert "interrupted" in stdout
     report = ev.EvalReport.from_json(data)
     assert report.partial and report.planned == 400
+
+
+def test_generate_and_eval_take_the_field_options(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    field = ["--distance", "1.5,5", "--sensor-height", "0.3,1.6", "--pitch-sd", "3"]
+    field += ["--handles", "--niche-sizes", "every", "--heading-error-sd", "8"]
+    assert main(["generate", "protocol", str(tmp_path / "g"), "--dry-run", *field]) == 0
+    out = capsys.readouterr().out
+    assert "Beyond the table: 1773 closed-door samples (516 at 3.5-4 m" in out
+    report = tmp_path / "r.json"
+    argv = ["eval", "--protocol", "--states", "closed,niche", "--limit", "4", *field]
+    assert main([*argv, "--out", str(report)]) == 0
+    out = capsys.readouterr().out
+    assert "distance 1.5-5.0 m, sensor height 0.3-1.6 m, pitch s.d. 3°" in out
+    assert "heading error s.d. 8°, handles, niches of every size" in out
+    data = json.loads(report.read_text())
+    assert data["source"]["field"]["distance_m"] == [1.5, 5.0]
+    assert all(r["sensor_height_m"] is not None for r in data["records"])
+    assert main(["eval", "--protocol", "--heading-error", "2", "--heading-error-sd", "2"]) == 2
+    assert "not both" in capsys.readouterr().err
+    assert main(["eval", "--protocol", "--distance", "5,1"]) == 2
+    assert "--distance" in capsys.readouterr().err

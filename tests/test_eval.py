@@ -171,7 +171,9 @@ def test_json_keys_and_round_trip(labelled: EvalReport) -> None:
         "format", "partial", "scans_planned", "source", "executor", "wall_time_s", "scans_per_s",
         "params", "counts",
         "accuracy", "precision", "recall", "detection", "table2", "detection_by_leaf_seen",
-        "table2_leaf_seen", "false_positive",
+        "table2_leaf_seen", "detection_by_distance_band", "detection_by_sensor_height",
+        "detection_by_heading_error", "detection_leaf_in_view", "false_positive",
+        "false_positive_by_sensor_height", "false_positive_niches",
         "false_positive_rates", "center_error_m", "size_error_m", "timings_ms", "wrong",
         "failed", "records",
     ]  # fmt: skip
@@ -771,3 +773,69 @@ def test_the_report_header_says_what_was_evaluated() -> None:
     assert ev.describe_source({"kind": "files", "paths": ["a", "b"], "limit": None}) == (
         "files in a, b"
     )
+
+
+def test_field_tables_count_by_band_height_error_and_leaf_in_view() -> None:
+    def closed(
+        i: int, d: float, h: float, err: float | None, seen: tuple[float, float], found: bool
+    ) -> EvalRecord:
+        t = Truth(
+            "closed", True, distance_m=d, sensor_height_m=h, heading_error_deg=err,
+            leaf_seen_m=seen[0], leaf_seen_height_m=seen[1],
+        )  # fmt: skip
+        return EvalRecord(i, f"c{i}", None, t, predicted_closed=found)
+
+    def niche(i: int, h: float, width: float, shelves: int, alarm: bool) -> EvalRecord:
+        t = Truth("niche", False, sensor_height_m=h, niche_width_m=width, niche_shelves=shelves)
+        return EvalRecord(i, f"n{i}", None, t, predicted_closed=alarm)
+
+    records = [
+        closed(0, 1.8, 0.4, 1.0, (0.8, 1.9), True),
+        closed(1, 3.7, 0.4, -9.0, (0.8, 1.1), False),  # too little height in view
+        closed(2, 4.6, 1.5, None, (0.7, 1.5), True),  # no heading reported
+        closed(3, 4.9, 1.5, 13.0, (0.5, 1.9), False),  # too little width in view
+        niche(4, 0.4, 0.9, 2, True),
+        niche(5, 1.0, 0.4, 0, False),
+        EvalRecord(6, "w", None, Truth("wall", False, sensor_height_m=1.4), predicted_closed=False),
+    ]
+    report = EvalReport(tuple(records))
+    bands = report.detection_by_distance_band()
+    assert (bands["1.5-2"], bands["3.5-4"], bands["4.5-5"]) == (Cell(1, 1), Cell(1, 0), Cell(2, 1))
+    heights = report.detection_by_sensor_height()
+    assert heights["0.3-0.6"] == Cell(2, 1) and heights["1.3-1.6"] == Cell(2, 1)
+    errors = report.detection_by_heading_error()
+    assert errors["0-2"] == Cell(1, 1) and errors["8-12"] == Cell(1, 0)
+    assert sum(c.n for c in errors.values()) == 3
+    assert report.detection_leaf_in_view() == Cell(2, 2)
+    by_height = report.false_positive_by_sensor_height()
+    assert by_height["niche"]["0.3-0.6"] == Cell(1, 1) and by_height["wall"]["1.3-1.6"] == Cell(
+        1, 0
+    )
+    assert report.false_positive_niches() == {
+        "niche, narrow": Cell(1, 0),
+        "shelf recess, door-wide": Cell(1, 1),
+    }
+    data = json.loads(json.dumps(report.to_json(), allow_nan=False))
+    assert data["detection_leaf_in_view"] == {
+        "min_width_m": 0.6, "min_height_m": 1.2, "n": 2, "hits": 2, "rate": 1.0
+    }  # fmt: skip
+    assert data["detection_by_distance_band"][4] == {
+        "band": "3.5-4",
+        "n": 1,
+        "hits": 0,
+        "rate": 0.0,
+    }
+    assert data["false_positive_niches"][1]["kind"] == "shelf recess, door-wide"
+    assert EvalReport.from_json(data).to_json() == report.to_json()
+    text = ev.format_report(report)
+    for line in (
+        "Closed-door detection by distance band (m)",
+        "4.5-5    2         1   50.00%",
+        "Closed-door detection by sensor height (m)",
+        "Closed-door detection by reported heading error (|deg|)",
+        "Closed doors with at least 0.6 m x 1.2 m of leaf in view: 2 of 2 detected (100.00%)",
+        "False alarms on niches by kind and width",
+    ):
+        assert line in text, line
+    # the protocol's own scans do not reach beyond 3.5 m: no far table
+    assert "by distance band" not in ev.format_report(EvalReport(tuple(records[:1])))

@@ -48,3 +48,25 @@ def test_the_simulator_labels_its_grid_with_the_same_cells() -> None:
     for pos in synth.protocol_positions()[::37]:
         assert pos.region == region_of(pos.angle_deg) and pos.band == band_of(pos.distance_m)
     assert synth.REGIONS is REGIONS and synth.BANDS is BANDS
+
+
+def test_far_bands_continue_the_table() -> None:
+    from rbcdd.regions import (
+        DISTANCE_BANDS,
+        FAR_BANDS,
+        distance_band_of,
+        heading_error_band_of,
+        sensor_height_band_of,
+    )
+
+    assert DISTANCE_BANDS == (*BANDS, *FAR_BANDS)
+    assert [distance_band_of(d) for d in (1.4, 1.5, 3.5, 3.51, 4.0, 4.5, 5.0, 5.1)] == [
+        None, "1.5-2", "3-3.5", "3.5-4", "4-4.5", "4.5-5", "4.5-5", None,
+    ]  # fmt: skip
+    assert [distance_band_of(d) for d in (1.6, 2.2, 3.3)] == [band_of(d) for d in (1.6, 2.2, 3.3)]
+    assert [sensor_height_band_of(h) for h in (0.29, 0.3, 0.6, 0.9, 1.3, 1.6, 1.61)] == [
+        None, "0.3-0.6", "0.6-0.9", "0.9-1.3", "1.3-1.6", "1.3-1.6", None,
+    ]  # fmt: skip
+    assert [heading_error_band_of(e) for e in (None, 0.0, -1.9, 2.0, -8.0, 19.0, 45.0)] == [
+        None, "0-2", "0-2", "2-5", "8-12", "12-20", "20+",
+    ]  # fmt: skip

@@ -521,3 +521,107 @@ def test_write_protocol_round_trips(tmp_path: pytest.TempPathFactory) -> None:
 def test_bad_parameters_are_refused(make: object) -> None:
     with pytest.raises(ParamError):
         make()  # type: ignore[operator]
+
+
+# --------------------------------------------------------------------------------------------
+# the extended protocol (field options)
+
+
+def test_field_options_at_their_defaults_are_the_protocol() -> None:
+    plain = synth.protocol_samples(states=("closed", "niche"), per_state=20, seed=2)
+    same = synth.protocol_samples(
+        states=("closed", "niche"), per_state=20, seed=2, field=synth.FieldOptions()
+    )
+    assert plain == same
+    assert synth.FieldOptions().is_protocol
+    assert synth.field_positions((1.5, 3.5), 10.0) == synth.protocol_positions(min_angle_deg=10.0)
+
+
+def test_far_positions_keep_the_rings_indices_and_samples() -> None:
+    ring = synth.protocol_positions(min_angle_deg=10.0)
+    wide = synth.field_positions((1.5, 5.0), 10.0)
+    assert wide[: len(ring)] == ring
+    far = wide[len(ring) :]
+    assert far and all(3.5 < p.distance_m <= 5.0 + 1e-9 for p in far)
+    assert [p.index for p in far] == list(range(len(ring), len(wide)))
+    field = synth.FieldOptions(distance_m=(1.5, 5.0))
+    for p in ring[::200]:  # the distance option changes nothing at the ring's positions
+        assert synth.make_sample("closed", p, 0, field=field) == synth.make_sample("closed", p, 0)
+    near = synth.field_positions((2.0, 3.0), 10.0)
+    assert all(2.0 - 1e-9 <= p.distance_m <= 3.0 + 1e-9 for p in near)
+    assert {p.index for p in near} <= {p.index for p in ring}
+
+
+def test_each_field_option_changes_only_what_it_says() -> None:
+    pos = synth.protocol_positions(min_angle_deg=10.0)[::97]
+    base = [synth.make_sample("closed", p, 4) for p in pos]
+    high = [
+        synth.make_sample("closed", p, 4, field=synth.FieldOptions(sensor_height_m=(0.3, 1.6)))
+        for p in pos
+    ]
+    assert all(0.3 <= s.pose.z <= 1.6 for s in high)
+    assert [s.pose.z for s in high] != [s.pose.z for s in base]
+    assert [s.scene.door_width_m for s in high] == [s.scene.door_width_m for s in base]
+    pitched = [
+        synth.make_sample("closed", p, 4, field=synth.FieldOptions(pitch_sd_deg=3.0)) for p in pos
+    ]
+    assert [dataclasses.replace(s.pose, pitch_deg=0.0) for s in pitched] == [
+        dataclasses.replace(s.pose, pitch_deg=0.0) for s in base
+    ]
+    assert all(abs(s.pose.pitch_deg) <= synth.PITCH_LIMIT_DEG for s in pitched)
+    wrong = [
+        synth.make_sample("closed", p, 4, field=synth.FieldOptions(heading_error_sd_deg=8.0))
+        for p in pos
+    ]
+    errors = np.array([s.reported_heading_deg - s.pose.heading_deg for s in wrong])
+    assert [s.pose for s in wrong] == [s.pose for s in base]
+    assert 3.0 < float(np.std(errors)) < 14.0
+    with pytest.raises(ParamError, match="not both"):
+        synth.make_sample(
+            "closed", pos[0], 4, 3.0, field=synth.FieldOptions(heading_error_sd_deg=2.0)
+        )
+    blind = synth.make_sample("closed", pos[0], 4, field=synth.FieldOptions(report_heading=False))
+    side = synth.sample_sidecar(blind)
+    assert side["heading_deg"] is None and side["heading_error_deg"] is None
+
+
+def test_handles_and_kick_plates_stand_on_the_leaf() -> None:
+    spec = SceneSpec(handle=True, kick_plate_m=0.25, hinge_side="left", recess_m=0.1)
+    mesh = synth.build_scene(spec)
+    hardware = mesh.vertices[
+        np.unique(mesh.faces[mesh.face_attributes["semantic"] == Surface.HARDWARE])
+    ]
+    # in front of the leaf by the lever's proudness and behind it, near the latch edge (-y)
+    assert hardware[:, 0].min() == pytest.approx(0.1 - spec.handle_proud_m)
+    assert hardware[:, 0].max() == pytest.approx(0.1 + spec.leaf_thickness_m + spec.handle_proud_m)
+    assert hardware[:, 1].min() < -0.3 and hardware[:, 1].max() < 0.0
+    assert abs(hardware[:, 2].mean() - spec.handle_height_m) < 0.03
+    pose = _front(2.0, height=1.0)
+    labels = Renderer(mesh).cast(CAM, pose).labels
+    assert (labels == Surface.HARDWARE).sum() > 20
+    samples = synth.protocol_samples(
+        states=("closed",), per_state=80, seed=1, field=synth.FieldOptions(handles=True)
+    )
+    share = np.mean([s.scene.handle for s in samples])
+    kick = np.mean([s.scene.kick_plate_m > 0 for s in samples])
+    assert 0.3 < share < 0.7 and 0.1 < kick < 0.4
+
+
+def test_niches_of_every_size_include_door_widths() -> None:
+    field = synth.FieldOptions(niche_sizes="every")
+    samples = synth.protocol_samples(states=("niche",), per_state=120, seed=1, field=field)
+    widths = np.array([s.scene.niche_width_m for s in samples])
+    heights = np.array([s.scene.niche_height_m for s in samples])
+    assert ((widths > 0.7) & (widths < 1.1)).sum() > 10
+    assert widths.min() >= 0.3 and widths.max() <= 2.0 and heights.max() <= 1.5
+    for s in samples:
+        assert s.scene.niche_bottom_m + s.scene.niche_height_m <= s.scene.ceiling_height_m - 0.05
+
+
+def test_sidecar_says_how_much_of_the_leafs_height_came_back() -> None:
+    pos = min(
+        synth.protocol_positions(), key=lambda p: abs(p.distance_m - 2.0) + abs(p.angle_deg - 90)
+    )
+    _, side = synth.simulate(synth.make_sample("closed", pos, 0))
+    assert 1.5 < side["leaf_seen_height_m"] <= side["door_height_m"]
+    assert side["handle"] is False and side["kick_plate_m"] == 0.0

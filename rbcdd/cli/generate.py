@@ -10,6 +10,7 @@ from pathlib import Path
 from rbcdd.cli.options import add_protocol_options, protocol_samples
 from rbcdd.cli.progress import ProgressBar
 from rbcdd.errors import RbcddError
+from rbcdd.regions import FAR_BANDS, distance_band_of
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -56,4 +57,9 @@ def run_protocol(args: argparse.Namespace) -> int:
     print()
     print("Closed-door samples by angle region and distance band (Table 1)")
     print(format_table1(table1(samples)), flush=True)
+    bands = (distance_band_of(s.distance_m) for s in samples if s.label == "closed")
+    far = Counter(b for b in bands if b in FAR_BANDS)
+    if far:
+        counts = ", ".join(f"{far.get(b, 0)} at {b} m" for b in FAR_BANDS)
+        print(f"Beyond the table: {sum(far.values())} closed-door samples ({counts})", flush=True)
     return 0

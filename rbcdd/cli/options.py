@@ -16,7 +16,7 @@ from rbcdd.errors import ParamError, RbcddError
 if TYPE_CHECKING:
     from rbcdd.eval import EvalRecord
     from rbcdd.params import Params
-    from rbcdd.synth import Sample
+    from rbcdd.synth import FieldOptions, Sample
 
 STATES_HELP = "comma-separated scene states: closed, open, half_open, wall, niche"
 
@@ -83,6 +83,51 @@ def add_protocol_options(p: argparse.ArgumentParser) -> None:
         help="reported heading off by a uniform draw in ±DEG (default 0)",
     )
     p.add_argument(
+        "--heading-error-sd",
+        type=float,
+        default=0.0,
+        metavar="DEG",
+        help="reported heading off by a normal draw of this standard deviation (default 0)",
+    )
+    p.add_argument(
+        "--no-heading",
+        action="store_true",
+        help="report no heading with the scans (the detector estimates it)",
+    )
+    p.add_argument(
+        "--distance",
+        default="1.5,3.5",
+        metavar="NEAR,FAR",
+        help="robot positions this far from the door centre, m (default 1.5,3.5; "
+        "positions beyond 3.5 m are numbered after the protocol's)",
+    )
+    p.add_argument(
+        "--sensor-height",
+        default="0.6,1.3",
+        metavar="LOW,HIGH",
+        help="sensor height drawn uniformly in this range, m (default 0.6,1.3)",
+    )
+    p.add_argument(
+        "--pitch-sd",
+        type=float,
+        default=None,
+        metavar="DEG",
+        help="sensor pitch drawn normally with this standard deviation, clipped to ±10° "
+        "(default: uniform in ±5°)",
+    )
+    p.add_argument(
+        "--handles",
+        action="store_true",
+        help="lever handles on half the leaves and kick plates on a quarter",
+    )
+    p.add_argument(
+        "--niche-sizes",
+        choices=("protocol", "every"),
+        default="protocol",
+        help="niches of the protocol's sizes (0.3-0.6 or 1.4-2.0 m wide) or of every size "
+        "(0.3-2.0 m wide, 0.4-1.5 m tall; default protocol)",
+    )
+    p.add_argument(
         "--noise",
         choices=("kinect", "gaussian", "none"),
         default="kinect",
@@ -104,6 +149,38 @@ def add_protocol_options(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _pair(option: str, text: str) -> tuple[float, float]:
+    """``--distance 1.5,5``: two finite numbers, the first at most the second."""
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ParamError(f"{option} must be two numbers LOW,HIGH; got {text!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
+        raise ParamError(f"{option} must be two finite numbers, LOW <= HIGH; got {text!r}")
+    return lo, hi
+
+
+def field_options(args: argparse.Namespace) -> FieldOptions:
+    """The extended protocol's options (:class:`rbcdd.synth.FieldOptions`) of the arguments."""
+    from rbcdd.synth import FieldOptions
+
+    if args.heading_error and args.heading_error_sd:
+        raise ParamError("give --heading-error or --heading-error-sd, not both")
+    try:
+        return FieldOptions(
+            distance_m=_pair("--distance", args.distance),
+            sensor_height_m=_pair("--sensor-height", args.sensor_height),
+            pitch_sd_deg=args.pitch_sd,
+            heading_error_sd_deg=args.heading_error_sd,
+            handles=args.handles,
+            niche_sizes=args.niche_sizes,
+            report_heading=not args.no_heading,
+        )
+    except ParamError as exc:
+        option = str(exc).split(" ", 1)[0].split("[", 1)[0].replace("_deg", "").replace("_m", "")
+        raise ParamError(f"--{option.replace('_', '-')}: {exc}") from None
+
+
 def protocol_samples(args: argparse.Namespace) -> tuple[list[Sample], dict[str, Any]]:
     """The samples the protocol options choose, and the report's ``source`` describing them."""
     from rbcdd.eval import protocol_subset
@@ -112,8 +189,9 @@ def protocol_samples(args: argparse.Namespace) -> tuple[list[Sample], dict[str, 
     _check_heading_error(args.heading_error)
     check_positive("--limit", args.limit)
     check_positive("--per-negative", args.per_negative)
+    field = field_options(args)
     samples = protocol_subset(
-        states, args.seed, args.heading_error, args.noise, args.limit, args.per_negative
+        states, args.seed, args.heading_error, args.noise, args.limit, args.per_negative, field
     )
     source = {
         "kind": "protocol",
@@ -124,6 +202,16 @@ def protocol_samples(args: argparse.Namespace) -> tuple[list[Sample], dict[str, 
         "limit": args.limit,
         "per_negative": args.per_negative,
     }
+    if not field.is_protocol:
+        source["field"] = {
+            "distance_m": list(field.distance_m),
+            "sensor_height_m": list(field.sensor_height_m),
+            "pitch_sd_deg": field.pitch_sd_deg,
+            "heading_error_sd_deg": field.heading_error_sd_deg,
+            "handles": field.handles,
+            "niche_sizes": field.niche_sizes,
+            "report_heading": field.report_heading,
+        }
     return samples, source
 
 

@@ -19,7 +19,7 @@ from rbcdd.errors import ParamError, ScanError
 from rbcdd.regions import BANDS, REGIONS, band_of, region_of
 
 if TYPE_CHECKING:
-    from rbcdd.synth import Sample
+    from rbcdd.synth import FieldOptions, Sample
 
 
 NEGATIVE_STATES = ("open", "half_open", "wall", "niche", "none")
@@ -109,6 +109,7 @@ def protocol_subset(
     noise: str = "kinect",
     limit: int | None = None,
     per_negative: int | None = None,
+    field: FieldOptions | None = None,
 ) -> list[Sample]:
     """The protocol's samples (:func:`rbcdd.synth.protocol_samples`), or a small subset of them.
 
@@ -119,7 +120,8 @@ def protocol_subset(
     With ``limit`` each state contributes ``ceil(limit / len(states))`` positions (the
     simulator's seeded subset, spread over the grid); the states are then taken in turn until
     ``limit`` samples are chosen, so a small limit still mixes states. The result is in
-    protocol order (grouped by state).
+    protocol order (grouped by state). ``field`` is the extended protocol's options
+    (:class:`rbcdd.synth.FieldOptions`; None: the protocol's).
 
     Raises
     ------
@@ -143,6 +145,7 @@ def protocol_subset(
                     heading_error_deg,
                     noise,
                     None if state == "closed" else per_negative,
+                    field=field,
                 )
             )
         if limit is not None and limit < len(out):
@@ -155,6 +158,7 @@ def protocol_subset(
         heading_error_deg=heading_error_deg,
         noise=noise,
         per_state=per_state,
+        field=field,
     )
     if limit is None or limit >= len(samples):
         return samples
@@ -181,6 +185,12 @@ class Truth:
     region, band : Table 2 cell, or None when unknown or outside the table.
     distance_m, angle_deg : the robot's position around the door centre.
     leaf_seen_m : how much of the leaf's width came back (simulated scans), metres, or None.
+    leaf_seen_height_m : how much of its height came back (simulated scans), metres, or None.
+    sensor_height_m : the sensor's height above the floor, metres, or None.
+    heading_error_deg : the reported heading less the true one, degrees, or None (no heading
+        reported, or not known).
+    niche_width_m, niche_height_m : a niche's size, metres, or None.
+    niche_shelves : how many shelf boards a niche holds (a shelf recess when any), or None.
     """
 
     label: str | None
@@ -193,6 +203,12 @@ class Truth:
     distance_m: float | None = None
     angle_deg: float | None = None
     leaf_seen_m: float | None = None
+    leaf_seen_height_m: float | None = None
+    sensor_height_m: float | None = None
+    heading_error_deg: float | None = None
+    niche_width_m: float | None = None
+    niche_height_m: float | None = None
+    niche_shelves: int | None = None
 
 
 def _finite(side: Mapping[str, Any], key: str) -> float | None:
@@ -260,4 +276,21 @@ def truth_from_sidecar(side: Mapping[str, Any]) -> Truth:
         distance_m=distance,
         angle_deg=angle,
         leaf_seen_m=_finite(side, "leaf_seen_width_m"),
+        leaf_seen_height_m=_finite(side, "leaf_seen_height_m"),
+        sensor_height_m=_finite(side, "sensor_height_m"),
+        heading_error_deg=_finite(side, "heading_error_deg")
+        if side.get("heading_deg") is not None
+        else None,
+        niche_width_m=_finite(side, "niche_width_m"),
+        niche_height_m=_finite(side, "niche_height_m"),
+        niche_shelves=_whole(side, "niche_shelves"),
     )
+
+
+def _whole(side: Mapping[str, Any], key: str) -> int | None:
+    v = side.get(key)
+    if v is None:
+        return None
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ScanError(f"sidecar {key} must be a whole number; got {v!r}")
+    return v

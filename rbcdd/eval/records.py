@@ -150,6 +150,12 @@ class EvalRecord:
             "door_width_m": round_or_none(t.door_width_m) if t else None,
             "door_height_m": round_or_none(t.door_height_m) if t else None,
             "leaf_seen_width_m": round_or_none(t.leaf_seen_m) if t else None,
+            "leaf_seen_height_m": round_or_none(t.leaf_seen_height_m) if t else None,
+            "sensor_height_m": round_or_none(t.sensor_height_m) if t else None,
+            "heading_error_deg": round_or_none(t.heading_error_deg) if t else None,
+            "niche_width_m": round_or_none(t.niche_width_m) if t else None,
+            "niche_height_m": round_or_none(t.niche_height_m) if t else None,
+            "niche_shelves": t.niche_shelves if t else None,
             "predicted_center_sensor": _vec(self.predicted_center_sensor),
             "predicted_width_m": round_or_none(self.predicted_width_m),
             "predicted_height_m": round_or_none(self.predicted_height_m),
@@ -191,6 +197,12 @@ class EvalRecord:
                 distance_m=_number(d, "distance_m"),
                 angle_deg=_number(d, "angle_deg"),
                 leaf_seen_m=_number(d, "leaf_seen_width_m"),
+                leaf_seen_height_m=_number(d, "leaf_seen_height_m"),
+                sensor_height_m=_number(d, "sensor_height_m"),
+                heading_error_deg=_number(d, "heading_error_deg"),
+                niche_width_m=_number(d, "niche_width_m"),
+                niche_height_m=_number(d, "niche_height_m"),
+                niche_shelves=_count(d, "niche_shelves"),
             )
         dec = d.get("decided_by")
         if dec is not None and not isinstance(dec, Mapping):
@@ -249,6 +261,13 @@ def _number(d: Mapping[str, Any], key: str) -> float | None:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise ValueError(f"{key} must be a finite number; got {str(v)[:40]!r}")
     return float(v)
+
+
+def _count(d: Mapping[str, Any], key: str) -> int | None:
+    v = d.get(key)
+    if v is not None and (isinstance(v, bool) or not isinstance(v, int)):
+        raise ValueError(f"{key} must be a whole number; got {str(v)[:40]!r}")
+    return v
 
 
 def _vector(d: Mapping[str, Any], key: str) -> list[float] | None:

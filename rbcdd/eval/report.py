@@ -22,11 +22,20 @@ from typing import Any
 import numpy as np
 
 from rbcdd.errors import ParamError, ReportError
-from rbcdd.eval.dataset import NEGATIVE_STATES, EvalTask
+from rbcdd.eval.dataset import NEGATIVE_STATES, EvalTask, Truth
 from rbcdd.eval.executors import Interrupted, Progress, run_tasks
 from rbcdd.eval.records import EvalRecord, round_or_none
 from rbcdd.params import Params
-from rbcdd.regions import BANDS, REGIONS
+from rbcdd.regions import (
+    BANDS,
+    DISTANCE_BANDS,
+    HEADING_ERROR_BANDS,
+    REGIONS,
+    SENSOR_HEIGHT_BANDS,
+    distance_band_of,
+    heading_error_band_of,
+    sensor_height_band_of,
+)
 
 TIMING_ORDER = ("load", "align", "normals", "segment", "planes", "extents", "rules", "total")
 """Timing keys in report order: ``load`` is reading the file or simulating the sample."""
@@ -40,6 +49,13 @@ open above), metres: a simulated scan's ``leaf_seen_width_m``."""
 
 LEAF_SEEN_MIN_M = 0.2
 """The report's second Table 2 counts only closed doors with at least this much leaf in view."""
+
+LEAF_IN_VIEW_M = (0.6, 1.2)
+"""(width, height), metres: a closed door counts as "in view" when at least this much of its
+leaf came back (a simulated scan's ``leaf_seen_width_m`` and ``leaf_seen_height_m``)."""
+
+NICHE_WIDTH_CLASSES = (("narrow", 0.0, 0.6), ("door-wide", 0.6, 1.4), ("wide", 1.4, math.inf))
+"""Niche widths the false-alarm table tells apart, metres: ``(name, from, to)``."""
 
 
 @dataclass(frozen=True)
@@ -162,6 +178,78 @@ class EvalReport:
             out.append((lo, hi, Cell(len(hits), sum(hits))))
         return out
 
+    def _closed(self) -> list[tuple[Truth, bool]]:
+        """Every scored closed-door scan's truth and whether it was found."""
+        return [
+            (r.truth, bool(r.predicted_closed))
+            for r in self.scored
+            if r.truth is not None and r.truth.closed
+        ]
+
+    def detection_by_distance_band(self) -> dict[str, Cell]:
+        """Closed-door detection by distance band, the protocol's and beyond
+        (:data:`rbcdd.regions.DISTANCE_BANDS`), every band present."""
+        return _by_band(self._closed(), lambda t: distance_band_of(t.distance_m), DISTANCE_BANDS)
+
+    def detection_by_sensor_height(self) -> dict[str, Cell]:
+        """Closed-door detection by the sensor's height (:data:`SENSOR_HEIGHT_BANDS`)."""
+        return _by_band(
+            self._closed(), lambda t: sensor_height_band_of(t.sensor_height_m), SENSOR_HEIGHT_BANDS
+        )
+
+    def detection_by_heading_error(self) -> dict[str, Cell]:
+        """Closed-door detection by how far the reported heading was off
+        (:data:`HEADING_ERROR_BANDS`); scans without a reported heading are not counted."""
+        return _by_band(
+            self._closed(),
+            lambda t: heading_error_band_of(t.heading_error_deg),
+            HEADING_ERROR_BANDS,
+        )
+
+    def detection_leaf_in_view(self, least_m: tuple[float, float] = LEAF_IN_VIEW_M) -> Cell:
+        """Closed-door detection over the scans known to show at least ``least_m`` (width,
+        height, metres) of the leaf."""
+        hits = [
+            found
+            for t, found in self._closed()
+            if t.leaf_seen_m is not None
+            and t.leaf_seen_height_m is not None
+            and t.leaf_seen_m >= least_m[0]
+            and t.leaf_seen_height_m >= least_m[1]
+        ]
+        return Cell(len(hits), sum(hits))
+
+    def false_positive_by_sensor_height(self) -> dict[str, dict[str, Cell]]:
+        """False alarms by negative state, then by the sensor's height band."""
+        out: dict[str, dict[str, Cell]] = {}
+        for state in self.false_positive_rates():
+            rows = [
+                (r.truth, bool(r.predicted_closed))
+                for r in self.scored
+                if r.truth is not None
+                and not r.truth.closed
+                and (r.truth.label or "unlabelled") == state
+            ]
+            out[state] = _by_band(
+                rows, lambda t: sensor_height_band_of(t.sensor_height_m), SENSOR_HEIGHT_BANDS
+            )
+        return out
+
+    def false_positive_niches(self) -> dict[str, Cell]:
+        """False alarms on niches by kind (``niche``, or ``shelf recess`` with boards) and width
+        class (:data:`NICHE_WIDTH_CLASSES`), e.g. ``"shelf recess, door-wide"``."""
+        rows: dict[str, list[int]] = {}
+        for r in self.scored:
+            t = r.truth
+            if t is None or t.closed or t.label != "niche" or t.niche_width_m is None:
+                continue
+            kind = "shelf recess" if t.niche_shelves else "niche"
+            width = next(n for n, lo, hi in NICHE_WIDTH_CLASSES if lo <= t.niche_width_m < hi)
+            c = rows.setdefault(f"{kind}, {width}", [0, 0])
+            c[0] += 1
+            c[1] += int(bool(r.predicted_closed))
+        return {k: Cell(n, h) for k, (n, h) in sorted(rows.items())}
+
     def false_positive_rates(self) -> dict[str, Cell]:
         """False alarms by negative state; the five states always, other labels as they occur."""
         cells: dict[str, list[int]] = {s: [0, 0] for s in NEGATIVE_STATES}
@@ -236,7 +324,10 @@ class EvalReport:
         ``source``, ``executor``, ``wall_time_s``, ``scans_per_s``,
         ``params``, ``counts``, ``accuracy``, ``precision``, ``recall``, ``detection``,
         ``table2``, ``detection_by_leaf_seen`` and ``table2_leaf_seen`` (simulated scans that
-        say how much leaf came back; empty and null otherwise), ``false_positive``,
+        say how much leaf came back; empty and null otherwise), ``detection_by_distance_band``
+        (the protocol's bands and beyond), ``detection_by_sensor_height``,
+        ``detection_by_heading_error``, ``detection_leaf_in_view`` (:data:`LEAF_IN_VIEW_M`),
+        ``false_positive``, ``false_positive_by_sensor_height``, ``false_positive_niches``,
         ``false_positive_rates``, ``center_error_m``, ``size_error_m``, ``timings_ms``,
         ``wrong``, ``failed`` and (unless left out) ``records``. Rates are fractions in
         [0, 1], or null when nothing was counted.
@@ -276,7 +367,28 @@ class EvalReport:
             }
             if self.detection_by_leaf_seen()
             else None,
+            "detection_by_distance_band": [
+                {"band": b, **cell(c)} for b, c in self.detection_by_distance_band().items()
+            ],
+            "detection_by_sensor_height": [
+                {"band": b, **cell(c)} for b, c in self.detection_by_sensor_height().items()
+            ],
+            "detection_by_heading_error": [
+                {"band": b, **cell(c)} for b, c in self.detection_by_heading_error().items()
+            ],
+            "detection_leaf_in_view": {
+                "min_width_m": LEAF_IN_VIEW_M[0],
+                "min_height_m": LEAF_IN_VIEW_M[1],
+                **cell(self.detection_leaf_in_view()),
+            },
             "false_positive": cell(self.false_positives()),
+            "false_positive_by_sensor_height": {
+                s: [{"band": b, **cell(c)} for b, c in bands.items()]
+                for s, bands in self.false_positive_by_sensor_height().items()
+            },
+            "false_positive_niches": [
+                {"kind": k, **cell(c)} for k, c in self.false_positive_niches().items()
+            ],
             "false_positive_rates": {s: cell(c) for s, c in self.false_positive_rates().items()},
             "center_error_m": stats(self.center_error()),
             "size_error_m": {k: stats(v) for k, v in self.size_error().items()},
@@ -340,6 +452,20 @@ class EvalReport:
             wall_time_s=wall,
             planned=planned,
         )
+
+
+def _by_band(
+    rows: Sequence[tuple[Truth, bool]], band_of: Any, bands: Sequence[str]
+) -> dict[str, Cell]:
+    """``rows`` (truth, hit) counted by ``band_of(truth)`` into ``bands`` (every band present;
+    rows in no band are not counted)."""
+    cells = {b: [0, 0] for b in bands}
+    for t, hit in rows:
+        band = band_of(t)
+        if band in cells:
+            cells[band][0] += 1
+            cells[band][1] += int(hit)
+    return {b: Cell(n, h) for b, (n, h) in cells.items()}
 
 
 def read_report(content: bytes | str | Path, name: str | None = None) -> EvalReport:

@@ -6,9 +6,9 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from rbcdd.eval.report import LEAF_SEEN_MIN_M, EvalReport
+from rbcdd.eval.report import LEAF_IN_VIEW_M, LEAF_SEEN_MIN_M, Cell, EvalReport
 from rbcdd.eval.sweep import SweepResult
-from rbcdd.regions import BANDS, REGIONS
+from rbcdd.regions import BANDS, FAR_BANDS, REGIONS
 
 
 def percent(rate: float | None) -> str:
@@ -57,6 +57,58 @@ def format_grid(report: EvalReport, min_leaf_seen_m: float | None = None) -> str
     return "\n".join(_table(rows, [False] + [True] * len(BANDS)))
 
 
+def _rate_rows(title: str, head: str, cells: Mapping[str, Cell]) -> list[str]:
+    rows = [[head, "NOS", "Detected", "Rate"]]
+    rows += [[k, str(c.n), str(c.hits), percent(c.rate)] for k, c in cells.items()]
+    return [title, *_table(rows, [False, True, True, True]), ""]
+
+
+def format_field(report: EvalReport) -> list[str]:
+    """The extended protocol's tables, each where the scans carry what it counts: detection by
+    distance band (when any scan lies beyond 3.5 m), by sensor height, by heading error, over
+    the doors with :data:`LEAF_IN_VIEW_M` of leaf in view; false alarms by sensor height and
+    on niches by kind and width."""
+    lines: list[str] = []
+    bands = report.detection_by_distance_band()
+    if any(bands[b].n for b in FAR_BANDS):
+        lines += _rate_rows("Closed-door detection by distance band (m)", "Band", bands)
+    heights = report.detection_by_sensor_height()
+    if any(c.n for c in heights.values()):
+        lines += _rate_rows("Closed-door detection by sensor height (m)", "Height", heights)
+    errors = report.detection_by_heading_error()
+    if any(c.n for k, c in errors.items() if k != "0-2"):
+        lines += _rate_rows(
+            "Closed-door detection by reported heading error (|deg|)", "Error", errors
+        )
+    seen = report.detection_leaf_in_view()
+    if seen.n:
+        w, h = LEAF_IN_VIEW_M
+        lines += [
+            f"Closed doors with at least {w:.1f} m x {h:.1f} m of leaf in view: "
+            f"{seen.hits} of {seen.n} detected ({percent(seen.rate)})",
+            "",
+        ]
+    by_height = report.false_positive_by_sensor_height()
+    if any(c.n for cells in by_height.values() for c in cells.values()):
+        names = next(iter(by_height.values())).keys()
+        rows = [["State", *names]]
+        for state, cells in by_height.items():
+            if any(c.n for c in cells.values()):
+                rows.append([state, *(f"{c.hits}/{c.n}" if c.n else "—" for c in cells.values())])
+        lines += ["False alarms by sensor height (m)", *_table(rows, [False, *[True] * len(names)])]
+        lines.append("")
+    niches = report.false_positive_niches()
+    if niches:
+        rows = [["Niche", "NOS", "False alarms", "Rate"]]
+        rows += [[k, str(c.n), str(c.hits), percent(c.rate)] for k, c in niches.items()]
+        lines += [
+            "False alarms on niches by kind and width",
+            *_table(rows, [False, True, True, True]),
+        ]
+        lines.append("")
+    return lines
+
+
 def describe_source(source: Mapping[str, Any]) -> str:
     """A few words saying what was evaluated, from a report's ``source``."""
     kind = source.get("kind")
@@ -65,13 +117,35 @@ def describe_source(source: Mapping[str, Any]) -> str:
         err = source.get("heading_error_deg") or 0
         per = source.get("per_negative")
         each = f", {per} per negative state" if per else ""
+        extra = "".join(f", {text}" for text in _field_words(source))
         return (
             f"protocol seed {source.get('seed')}, {','.join(source.get('states') or [])}"
-            f"{each}, {source.get('noise')} noise, heading error ±{err:g}°{limit}"
+            f"{each}, {source.get('noise')} noise, heading error ±{err:g}°{extra}{limit}"
         )
     if kind == "files":
         return f"files in {', '.join(map(str, source.get('paths') or []))}{limit}"
     return "scans"
+
+
+def _field_words(source: Mapping[str, Any]) -> list[str]:
+    """The extended protocol's options in a report's ``source``, where not the protocol's."""
+    field = source.get("field") or {}
+    words = []
+    if field.get("distance_m") not in (None, [1.5, 3.5]):
+        words.append("distance {}-{} m".format(*field["distance_m"]))
+    if field.get("sensor_height_m") not in (None, [0.6, 1.3]):
+        words.append("sensor height {}-{} m".format(*field["sensor_height_m"]))
+    if field.get("pitch_sd_deg") is not None:
+        words.append(f"pitch s.d. {field['pitch_sd_deg']:g}°")
+    if field.get("heading_error_sd_deg"):
+        words.append(f"heading error s.d. {field['heading_error_sd_deg']:g}°")
+    if field.get("handles"):
+        words.append("handles")
+    if field.get("niche_sizes") not in (None, "protocol"):
+        words.append(f"niches of {field['niche_sizes']} size")
+    if field.get("report_heading") is False:
+        words.append("no heading given")
+    return words
 
 
 def format_report(report: EvalReport) -> str:
@@ -118,6 +192,7 @@ def format_report(report: EvalReport) -> str:
             format_grid(report, LEAF_SEEN_MIN_M),
             "",
         ]
+    lines += format_field(report)
     lines.append("False positives by negative state")
     rows = [["State", "NOS", "False alarms", "Rate"]]
     for state, cell in report.false_positive_rates().items():

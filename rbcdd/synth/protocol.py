@@ -91,6 +91,93 @@ def protocol_positions(
     return out
 
 
+NICHE_SIZES = ("protocol", "every")
+"""Niche sizes: the protocol's (0.3-0.6 m or 1.4-2.0 m wide, 0.4-1.2 m tall) or every size
+(0.3-2.0 m wide, door widths included, 0.4-1.5 m tall)."""
+
+
+@dataclass(frozen=True)
+class FieldOptions:
+    """Where the field differs from the paper's protocol: the options of the extended protocol.
+
+    The defaults are the protocol's own, and with them every sample is drawn as the protocol
+    draws it. Each option changes only what it names: its draws come from a stream of their
+    own (seeded by (seed, state, position) as the protocol's are), and the positions within
+    the protocol's ring keep their index, so the same seed gives the same scene there.
+
+    Attributes
+    ----------
+    distance_m : (near, far) distances from the door centre of the robot positions, metres
+        (the protocol's 1.5-3.5 m ring; positions beyond it are numbered after the ring's).
+    sensor_height_m : (low, high) of the uniform draw of the sensor's height, metres.
+    pitch_sd_deg : None for the protocol's uniform ±5° pitch; else the standard deviation of a
+        normal draw, degrees, clipped to ±``PITCH_LIMIT_DEG``.
+    heading_error_sd_deg : standard deviation of a normal error of the reported heading,
+        degrees (0: none; the uniform ``heading_error_deg`` of :func:`make_sample` is the other).
+    handles : lever handles on half the leaves and a kick plate on a quarter (drawn apart).
+    niche_sizes : one of :data:`NICHE_SIZES`.
+    report_heading : False to give the scans no reported heading (the detector estimates it).
+    """
+
+    distance_m: tuple[float, float] = (1.5, 3.5)
+    sensor_height_m: tuple[float, float] = (0.6, 1.3)
+    pitch_sd_deg: float | None = None
+    heading_error_sd_deg: float = 0.0
+    handles: bool = False
+    niche_sizes: str = "protocol"
+    report_heading: bool = True
+
+    def __post_init__(self) -> None:
+        near, far = self.distance_m
+        check_range("distance_m[0]", near, 0.8, 6.0)
+        check_range("distance_m[1]", far, near, 6.0)
+        low, high = self.sensor_height_m
+        check_range("sensor_height_m[0]", low, 0.2, 2.0)
+        check_range("sensor_height_m[1]", high, low, 2.0)
+        if self.pitch_sd_deg is not None:
+            check_range("pitch_sd_deg", self.pitch_sd_deg, 0.0, PITCH_LIMIT_DEG, "deg")
+        check_range("heading_error_sd_deg", self.heading_error_sd_deg, 0.0, 45.0, "deg")
+        if self.niche_sizes not in NICHE_SIZES:
+            raise ParamError(
+                f"niche_sizes must be one of {', '.join(NICHE_SIZES)}; got {self.niche_sizes!r}"
+            )
+
+    @property
+    def is_protocol(self) -> bool:
+        """True when every option is the protocol's own."""
+        return self == FieldOptions()
+
+
+PITCH_LIMIT_DEG = 10.0
+"""The largest pitch (either way) a normal pitch draw of :class:`FieldOptions` keeps, degrees."""
+
+_FIELD_STREAM = 0x6669656C  # the key of the field options' own random stream
+
+
+def field_positions(
+    distance_m: tuple[float, float], min_angle_deg: float = 0.0
+) -> list[GridPosition]:
+    """The grid positions between ``distance_m`` (near, far) from the door centre.
+
+    Those inside the protocol's ring (:func:`protocol_positions` with ``min_angle_deg``) keep
+    their index there; the others, on the same 10 cm grid, are numbered after the ring's last,
+    in grid order. With the protocol's 1.5-3.5 m it is :func:`protocol_positions`' list.
+    """
+    ring = protocol_positions(min_angle_deg=min_angle_deg)
+    near, far = distance_m
+    if (near, far) == (1.5, 3.5):
+        return ring
+    inside = [p for p in ring if near - 1e-9 <= p.distance_m <= far + 1e-9]
+    known = {(round(p.x_m, 6), round(p.y_m, 6)) for p in ring}
+    extra = [
+        p
+        for p in protocol_positions(0.1, near, far, min_angle_deg)
+        if (round(p.x_m, 6), round(p.y_m, 6)) not in known
+    ]
+    n = len(ring)
+    return inside + [dataclasses.replace(p, index=n + k) for k, p in enumerate(extra)]
+
+
 @dataclass(frozen=True)
 class Sample:
     """Everything needed to regenerate one scan deterministically.
@@ -105,6 +192,7 @@ class Sample:
     reported_heading_deg : the heading the robot reports (true heading plus its error).
     seed : seed of the noise of this scan.
     distance_m, angle_deg : the robot position around the door centre.
+    heading_reported : False when the robot reports no heading (the sidecar then has none).
     """
 
     index: int
@@ -116,6 +204,7 @@ class Sample:
     seed: int
     distance_m: float
     angle_deg: float
+    heading_reported: bool = True
 
     @property
     def label(self) -> str:
@@ -142,10 +231,13 @@ def sample_sidecar(sample: Sample) -> dict[str, Any]:
     """
     s, pose = sample.scene, sample.pose
     centre = pose.world_to_body(s.target_center_world())
+    reported = _r(sample.reported_heading_deg) if sample.heading_reported else None
     side: dict[str, Any] = {
-        "heading_deg": _r(sample.reported_heading_deg),
+        "heading_deg": reported,
         "true_heading_deg": _r(pose.heading_deg),
-        "heading_error_deg": _r(sample.reported_heading_deg - pose.heading_deg),
+        "heading_error_deg": _r(float(_wrap_deg(sample.reported_heading_deg - pose.heading_deg)))
+        if sample.heading_reported
+        else None,
         "frame": "body",
         "label": s.state,
         "closed_door": s.state == "closed",
@@ -180,6 +272,8 @@ def sample_sidecar(sample: Sample) -> dict[str, Any]:
             hinge_side=s.hinge_side,
             jamb=s.jamb,
             casing=s.casing,
+            handle=s.handle,
+            kick_plate_m=_r(s.kick_plate_m),
         )
     if s.state == "niche":
         side.update(
@@ -199,7 +293,8 @@ def simulate(sample: Sample) -> tuple[np.ndarray, dict[str, Any]]:
     -------
     points : (H, W, 3) float32, metres, body frame, NaN where no return.
     sidecar : the sample's ground truth (:func:`sample_sidecar`), and for a door state
-        ``leaf_seen_width_m``, how much of the leaf's width came back (:func:`leaf_seen_width`).
+        ``leaf_seen_width_m`` and ``leaf_seen_height_m``, how much of the leaf's width and
+        height came back (:func:`leaf_seen_width`, :func:`leaf_seen_height`).
     """
     renderer = Renderer(build_scene(sample.scene))
     points, labels, hits = renderer.render_labelled(
@@ -208,6 +303,7 @@ def simulate(sample: Sample) -> tuple[np.ndarray, dict[str, Any]]:
     side = sample_sidecar(sample)
     if sample.scene.state in DOOR_STATES:
         side["leaf_seen_width_m"] = _r(leaf_seen_width(labels, hits))
+        side["leaf_seen_height_m"] = _r(leaf_seen_height(labels, hits))
     return points, side
 
 
@@ -225,6 +321,13 @@ def leaf_seen_width(labels: np.ndarray, hits: np.ndarray) -> float:
     """
     y = hits[..., 1][labels == Surface.LEAF]
     return float(y.max() - y.min()) if y.size >= 2 else 0.0
+
+
+def leaf_seen_height(labels: np.ndarray, hits: np.ndarray) -> float:
+    """How much of the leaf's height the sensor saw: the extent in height (wall-frame z) of the
+    returns from the leaf, metres; 0 when none came back (see :func:`leaf_seen_width`)."""
+    z = hits[..., 2][labels == Surface.LEAF]
+    return float(z.max() - z.min()) if z.size >= 2 else 0.0
 
 
 def _target_edges(spec: SceneSpec) -> np.ndarray:
@@ -275,7 +378,11 @@ def _u(rng: np.random.Generator, lo: float, hi: float) -> float:
 
 
 def random_scene(
-    state: str, rng: np.random.Generator | int | None, sensor_xyz: np.ndarray
+    state: str,
+    rng: np.random.Generator | int | None,
+    sensor_xyz: np.ndarray,
+    field: FieldOptions | None = None,
+    field_rng: np.random.Generator | int | None = None,
 ) -> SceneSpec:
     """Draw a scene of ``state`` with the protocol's variation, keeping clear of the sensor.
 
@@ -292,11 +399,18 @@ def random_scene(
     0.3 m from the sensor, and never on the line of sight from the sensor to the target's
     centre (it may hide the rest of the target).
 
+    ``field`` (:class:`FieldOptions`) adds, from ``field_rng``'s draws alone: lever handles
+    (height 0.95-1.10 m, 10-15 cm long, 5.5-7.5 cm proud, 6-7 cm from the latch edge) on half
+    the leaves and a kick plate (0.15-0.30 m) on a quarter; niches of every size (0.3-2.0 m
+    wide, 0.4-1.5 m tall, as the ceiling allows).
+
     Parameters
     ----------
     state : one of :data:`STATES`.
     rng : seed or generator.
     sensor_xyz : (3,) the sensor's wall-frame position, metres (the room is built around it).
+    field : the field options (None: the protocol's).
+    field_rng : seed or generator of the field options' draws.
 
     Returns
     -------
@@ -352,6 +466,8 @@ def random_scene(
             niche_shelves=int(rng.integers(1, 3)) if rng.random() < 0.5 else 0,
             wall_thickness_m=depth + _u(rng, 0.03, 0.15),
         )
+    if field is not None:
+        kw.update(_field_scene(state, kw, field, np.random.default_rng(field_rng)))
     half_length = kw["wall_length_m"] / 2
     kw["wall_center_y_m"] = min(
         max(kw["wall_center_y_m"], sy + 0.35 - half_length), sy - 0.35 + half_length
@@ -371,6 +487,33 @@ def random_scene(
 
     furniture = _random_furniture(rng, spec, sensor_xyz)
     return dataclasses.replace(spec, furniture=furniture)
+
+
+def _field_scene(
+    state: str, kw: dict[str, Any], field: FieldOptions, rng: np.random.Generator
+) -> dict[str, Any]:
+    """The scene's keys the field options change (:func:`random_scene`), from their own draws.
+
+    Every draw is made whatever the options, so that one option does not move another's.
+    """
+    out: dict[str, Any] = {}
+    handle, kick = rng.random() < 0.5, rng.random() < 0.25
+    hardware = {
+        "handle_height_m": _u(rng, 0.95, 1.10),
+        "handle_length_m": _u(rng, 0.10, 0.15),
+        "handle_proud_m": _u(rng, 0.055, 0.075),
+        "handle_backset_m": _u(rng, 0.06, 0.07),
+    }
+    kick_m = _u(rng, 0.15, 0.30)
+    width, height = _u(rng, 0.3, 2.0), _u(rng, 0.4, 1.5)
+    if field.handles and state in DOOR_STATES:
+        out.update(handle=bool(handle), kick_plate_m=kick_m if kick else 0.0)
+        if handle:
+            out.update(hardware)
+    if field.niche_sizes == "every" and state == "niche":
+        room = kw["ceiling_height_m"] - 0.05 - kw["niche_bottom_m"]
+        out.update(niche_width_m=width, niche_height_m=min(height, room))
+    return out
 
 
 def _random_furniture(
@@ -434,6 +577,7 @@ def make_sample(
     noise: NoiseModel | str = "kinect",
     camera: Camera | None = None,
     heading_margin_deg: float = 5.0,
+    field: FieldOptions | None = None,
 ) -> Sample:
     """Draw the sample of ``state`` at one grid position, from a seed of (seed, state, index).
 
@@ -449,6 +593,7 @@ def make_sample(
     noise : a noise model, or its kind with the default settings.
     camera : the sensor (default :class:`Camera`).
     heading_margin_deg : angle kept between the target and the image's side edges.
+    field : the extended protocol's options (:class:`FieldOptions`; None: the protocol's).
 
     Returns
     -------
@@ -457,14 +602,20 @@ def make_sample(
     if state not in STATES:
         raise ParamError(f"state must be one of {', '.join(STATES)}; got {state!r}")
     check_range("heading_error_deg", heading_error_deg, 0.0, 90.0, "deg")
+    field = field or FieldOptions()
+    if heading_error_deg > 0 and field.heading_error_sd_deg > 0:
+        raise ParamError("give a uniform heading error or a normal one, not both")
     noise_model = noise if isinstance(noise, NoiseModel) else NoiseModel(kind=noise)
     cam = camera or Camera()
     root = np.random.SeedSequence([int(seed), STATES.index(state), int(position.index)])
     scene_seq, noise_seq = root.spawn(2)
     rng = np.random.default_rng(scene_seq)
+    frng = np.random.default_rng(
+        [int(seed), STATES.index(state), int(position.index), _FIELD_STREAM]
+    )
     xy = np.array([position.x_m, position.y_m])
-    height = _u(rng, 0.6, 1.3)
-    spec = random_scene(state, rng, np.array([position.x_m, position.y_m, height]))
+    height = _u(rng, *field.sensor_height_m)
+    spec = random_scene(state, rng, np.array([position.x_m, position.y_m, height]), field, frng)
     lo, hi, _whole = heading_range_deg(xy, spec, cam, heading_margin_deg)
     heading = float(_wrap_deg(_u(rng, lo, hi)))
     pose = SensorPose(
@@ -476,6 +627,14 @@ def make_sample(
         roll_deg=_u(rng, -2.0, 2.0),
     )
     error = _u(rng, -heading_error_deg, heading_error_deg) if heading_error_deg > 0 else 0.0
+    pitch, normal_error = frng.standard_normal(2)
+    if field.pitch_sd_deg is not None:
+        limit = PITCH_LIMIT_DEG
+        pose = dataclasses.replace(
+            pose, pitch_deg=float(np.clip(pitch * field.pitch_sd_deg, -limit, limit))
+        )
+    if field.heading_error_sd_deg > 0:
+        error = float(normal_error) * field.heading_error_sd_deg
     return Sample(
         index=position.index,
         scene=spec,
@@ -486,6 +645,7 @@ def make_sample(
         seed=int(noise_seq.generate_state(1, dtype=np.uint32)[0]),
         distance_m=position.distance_m,
         angle_deg=position.angle_deg,
+        heading_reported=field.report_heading,
     )
 
 
@@ -496,6 +656,7 @@ def protocol_samples(
     noise: NoiseModel | str = "kinect",
     per_state: int | None = None,
     camera: Camera | None = None,
+    field: FieldOptions | None = None,
 ) -> list[Sample]:
     """The paper's protocol: every grid position (:func:`protocol_positions`) for every state.
 
@@ -518,6 +679,8 @@ def protocol_samples(
     per_state : at most this many positions per state (a seeded random subset, in grid order);
         None for all.
     camera : the sensor (default :class:`Camera`).
+    field : the extended protocol's options (:class:`FieldOptions`; None: the protocol's); its
+        ``distance_m`` chooses the positions (:func:`field_positions`).
 
     Returns
     -------
@@ -532,7 +695,8 @@ def protocol_samples(
     # sensor returns nothing from the door leaf or the wall around it: such a position does not
     # observe the door at all, so it is not a sample of it.
     cam = camera or Camera()
-    positions = protocol_positions(min_angle_deg=max(0.0, 90.0 - cam.max_incidence_deg))
+    field = field or FieldOptions()
+    positions = field_positions(field.distance_m, max(0.0, 90.0 - cam.max_incidence_deg))
     out: list[Sample] = []
     for state in states:
         chosen = positions
@@ -540,7 +704,10 @@ def protocol_samples(
             pick = np.random.default_rng([int(seed), STATES.index(state), 1 << 30])
             keep = np.sort(pick.choice(len(positions), size=per_state, replace=False))
             chosen = [positions[i] for i in keep]
-        out.extend(make_sample(state, p, seed, heading_error_deg, noise, camera) for p in chosen)
+        out.extend(
+            make_sample(state, p, seed, heading_error_deg, noise, camera, field=field)
+            for p in chosen
+        )
     return out
 
 

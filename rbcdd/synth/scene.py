@@ -45,6 +45,7 @@ class Surface(IntEnum):
     ROOM = 7
     NICHE = 8
     CLUTTER = 9
+    HARDWARE = 10
 
 
 _SURFACE_COLOURS = {
@@ -57,6 +58,7 @@ _SURFACE_COLOURS = {
     Surface.ROOM: (170, 190, 210),
     Surface.NICHE: (210, 170, 170),
     Surface.CLUTTER: (90, 140, 90),
+    Surface.HARDWARE: (60, 60, 70),
 }
 
 
@@ -141,6 +143,13 @@ class SceneSpec:
         centred at y = 0 ("niche" state only).
     niche_shelves : number of boards across the niche (a shelf niche), 0 for none.
     furniture : pieces of furniture against the wall face.
+    handle : True for a lever handle on both faces of the leaf (labelled HARDWARE), on the
+        side away from the hinge, ``handle_backset_m`` from the leaf's edge.
+    handle_height_m, handle_length_m, handle_proud_m, handle_backset_m : the lever's height
+        above the floor, its length (pointing towards the hinge), how far it stands out from
+        the leaf's face, and the distance of its spindle from the leaf's latch edge.
+    kick_plate_m : height of a metal plate (1.5 mm thick, labelled LEAF) across the foot of the
+        leaf's robot-side face; 0 for none.
     """
 
     state: str = "closed"
@@ -172,6 +181,12 @@ class SceneSpec:
     niche_depth_m: float = 0.25
     niche_shelves: int = 0
     furniture: tuple[Furniture, ...] = ()
+    handle: bool = False
+    handle_height_m: float = 1.0
+    handle_length_m: float = 0.13
+    handle_proud_m: float = 0.065
+    handle_backset_m: float = 0.065
+    kick_plate_m: float = 0.0
 
     def __post_init__(self) -> None:
         if self.state not in STATES:
@@ -206,6 +221,11 @@ class SceneSpec:
             )
         if not 0 <= self.niche_shelves <= 10:
             raise ParamError(f"scene.niche_shelves must be in [0, 10]; got {self.niche_shelves}")
+        check_range("scene.handle_height_m", self.handle_height_m, 0.3, 2.0)
+        check_range("scene.handle_length_m", self.handle_length_m, 0.03, 0.3)
+        check_range("scene.handle_proud_m", self.handle_proud_m, 0.02, 0.15)
+        check_range("scene.handle_backset_m", self.handle_backset_m, 0.03, 0.2)
+        check_range("scene.kick_plate_m", self.kick_plate_m, 0.0, 0.6)
         self._check_consistency()
 
     def _check_consistency(self) -> None:
@@ -445,6 +465,7 @@ def _add_door(b: _MeshBuilder, spec: SceneSpec, y_lo: float, y_hi: float) -> Non
         transform[:3, :3] = rot
         transform[:3, 3] = hinge - rot @ hinge
     b.box(lo, hi, Surface.LEAF, transform)
+    _add_hardware(b, spec, transform)
 
     # The room behind: side walls, back wall (floor and ceiling are shared).
     d, yc, rw2 = spec.room_depth_m, spec.room_center_y_m, spec.room_width_m / 2
@@ -452,6 +473,33 @@ def _add_door(b: _MeshBuilder, spec: SceneSpec, y_lo: float, y_hi: float) -> Non
     b.box((t, yc - rw2 - s, 0.0), (t + d, yc - rw2, top), Surface.ROOM)
     b.box((t, yc + rw2, 0.0), (t + d, yc + rw2 + s, top), Surface.ROOM)
     b.box((t + d, yc - rw2 - s, 0.0), (t + d + s, yc + rw2 + s, top), Surface.ROOM)
+
+
+def _add_hardware(b: _MeshBuilder, spec: SceneSpec, transform: np.ndarray | None) -> None:
+    """The leaf's lever handles (a rose, a spindle and a lever on each face, away from the
+    hinge) and kick plate, moved with the leaf by ``transform``."""
+    r, lt, w2 = spec.recess_m, spec.leaf_thickness_m, spec.door_width_m / 2
+    if spec.kick_plate_m > 0:
+        edge = w2 - LEAF_GAP_SIDE_M - 0.02
+        top = LEAF_GAP_BOTTOM_M + spec.kick_plate_m
+        b.box((r - 0.0015, -edge, LEAF_GAP_BOTTOM_M), (r, edge, top), Surface.LEAF, transform)
+    if not spec.handle:
+        return
+    latch = -1.0 if spec.hinge_side == "left" else 1.0  # the edge away from the hinge
+    yc = latch * (w2 - LEAF_GAP_SIDE_M - spec.handle_backset_m)
+    zc, proud, length = spec.handle_height_m, spec.handle_proud_m, spec.handle_length_m
+    y_end = yc - latch * length  # the lever points towards the hinge
+    for face, out in ((r, -1.0), (r + lt, 1.0)):
+        x_tip = face + out * proud
+        parts = (
+            ((face, face + out * 0.01), (yc - 0.025, yc + 0.025), (zc - 0.025, zc + 0.025)),
+            ((face, x_tip), (yc - 0.009, yc + 0.009), (zc - 0.009, zc + 0.009)),
+            ((x_tip - out * 0.02, x_tip), (min(yc, y_end), max(yc, y_end)), (zc - 0.01, zc + 0.01)),
+        )
+        for xs, ys, zs in parts:
+            lo = (min(xs), ys[0], zs[0])
+            hi = (max(xs), ys[1], zs[1])
+            b.box(lo, hi, Surface.HARDWARE, transform)
 
 
 def _add_furniture(b: _MeshBuilder, f: Furniture) -> None:
