@@ -9,6 +9,10 @@ Two things the paper assumes away are handled here:
 - a heading that is missing or a few degrees off: it is estimated, or refined within
   ``max_refine_deg``, from the dominant vertical planes of the scan itself. The reported
   heading is the one finally applied, and ``heading_source`` says where its base came from.
+
+A given heading is a prior, not the truth (odometry's yaw drifts): :func:`choose_heading`
+weighs it against the wall orientations the scan itself supports and says which heading it
+used (``heading_choice``: "given", "refined" or "estimated") and why.
 """
 
 from __future__ import annotations
@@ -29,12 +33,21 @@ from rbcdd.params import AlignParams
 
 _COARSE_STRIDE = 8
 _COARSE_POINTS = 12000
+_COARSE_RANGE_M = 3.0  # range (m) beyond which the coarse normals' 5 x 5 window widens ...
+_COARSE_MAX_HALF = 6  # ... up to this half-width (coarse pixels)
 _MIN_FLOOR_SHARE = 0.03
 _MIN_WALL_SHARE = 0.03
 _MIN_PEAK_RATIO = 0.25
 _UP_PRIOR = 0.01
 _CORNER_RATIO = 0.1
 _VERTICAL_SIN = math.sin(math.radians(12.0))
+# a wall orientation beyond the refinement's window wins over the strongest one within it when
+# its histogram peak is this many times higher: the scan supports it clearly better
+_CLEARLY_STRONGER = 2.0
+
+HEADING_CHOICES = ("given", "refined", "estimated")
+"""What :func:`choose_heading` can decide: the heading as given, the given heading refined on a
+wall within ``max_refine_deg``, or a heading estimated from the scan's walls."""
 
 
 @dataclass(frozen=True)
@@ -48,9 +61,12 @@ class AlignResult:
     heading_deg : yaw finally applied (degrees, CCW about +z).
     heading_source : "cli", "sidecar" or "estimated".
     heading_given_deg : the heading given with the scan or by parameter, or None.
-    heading_refinement_deg : correction added to the given heading by the refinement.
+    heading_refinement_deg : correction added to the given heading (the heading finally
+        applied less the given one; 0 without a given heading).
     tilt_deg : angle of the levelling rotation (0 when not levelled).
     notes : what was done and why, for people.
+    heading_choice : one of :data:`HEADING_CHOICES` (:func:`choose_heading`).
+    heading_reason : one sentence saying why that heading was used.
     """
 
     points: np.ndarray
@@ -61,6 +77,24 @@ class AlignResult:
     heading_refinement_deg: float
     tilt_deg: float
     notes: tuple[str, ...]
+    heading_choice: str = "given"
+    heading_reason: str = ""
+
+
+@dataclass(frozen=True)
+class HeadingChoice:
+    """The heading :func:`choose_heading` decided on.
+
+    Attributes
+    ----------
+    heading_deg : the yaw to apply, degrees (not yet brought into [-180, 180)).
+    choice : one of :data:`HEADING_CHOICES`.
+    reason : one sentence saying why.
+    """
+
+    heading_deg: float
+    choice: str
+    reason: str
 
 
 def rot_z(psi_deg: float) -> np.ndarray:
@@ -125,8 +159,16 @@ def rotate_points(points: np.ndarray, R: np.ndarray) -> np.ndarray:
     return _rotate_kernel(flat, np.ascontiguousarray(R, dtype=np.float32)).reshape(points.shape)
 
 
-def coarse_normals(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def coarse_normals(
+    points: np.ndarray, widen: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A few thousand normals of the scan for orientation estimates.
+
+    ``widen`` (organized scans): the window grows beyond ``_COARSE_RANGE_M`` with the range
+    squared, as depth noise and quantization steps do, so that a far wall's normals are its
+    own rather than its quantization staircase's, and smooth enough to count. Checking a given
+    heading uses them; levelling and estimating a heading from scratch keep the fixed window,
+    under which a far wall perpendicular to the door's (a room's end wall) weighs less.
 
     Returns ``(points (M, 3), normals (M, 3), weights (M,))``; weights approximate the
     surface area each point stands for (range squared on a grid).
@@ -134,6 +176,10 @@ def coarse_normals(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
     if points.ndim == 3:
         sub = points[::_COARSE_STRIDE, ::_COARSE_STRIDE]
         half = np.full(sub.shape[:2], 2, dtype=np.int64)
+        if widen:
+            rng = np.sqrt(np.einsum("ijk,ijk->ij", sub, sub))
+            grow = np.nan_to_num(2.0 * (rng / _COARSE_RANGE_M) ** 2, nan=2.0)
+            half = np.clip(np.rint(grow), 2, _COARSE_MAX_HALF).astype(np.int64)
         n, curv, ok = grid_normals(sub, half)
         ok &= curv < 0.02
         p = sub[ok].astype(np.float64)
@@ -248,31 +294,20 @@ def level_rotation(
     )
 
 
-def wall_yaw(
-    normals: np.ndarray, weights: np.ndarray, around_deg: float | None, window_deg: float
-) -> float | None:
-    """Yaw (deg) of the dominant vertical plane's inward normal, in the normals' frame.
-
-    ``around_deg`` restricts the search to ``window_deg`` around it (refinement); None
-    searches every direction (estimation) and, of the well-supported orientations, takes the
-    most frontal one (the largest is often a side wall seen along its length). Returns None
-    when too few wall points are seen.
-    """
+def _wall_directions(normals: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inward yaw (deg, folded to [-90, 90): walls facing the sensor) of the near-vertical
+    normals, and their weights."""
     vertical = np.abs(normals[:, 2]) < _VERTICAL_SIN
-    if not vertical.any():
-        return None
     n = normals[vertical]
-    w = weights[vertical]
     # inward direction (normals point at the sensor), folded to [-90, 90): walls facing us
     theta = np.degrees(np.arctan2(-n[:, 1], -n[:, 0]))
-    theta = (theta + 90.0) % 180.0 - 90.0
-    ref = 0.0 if around_deg is None else around_deg
-    diff = (theta - ref + 90.0) % 180.0 - 90.0
-    if around_deg is not None:
-        keep = np.abs(diff) <= window_deg
-        diff, w = diff[keep], w[keep]
-    if w.sum() < _MIN_WALL_SHARE * weights.sum():
-        return None
+    return (theta + 90.0) % 180.0 - 90.0, weights[vertical]
+
+
+def _orientation_peaks(diff: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The well-supported wall orientations among directions ``diff`` (deg, in [-90, 90)) of
+    weights ``w``: the local maxima of their smoothed 1-degree histogram holding at least
+    ``_MIN_PEAK_RATIO`` of the largest. Returns ``(centres, heights)`` (deg, weights)."""
     hist, edges = np.histogram(diff, bins=180, range=(-90, 90), weights=w)
     smooth = np.convolve(np.concatenate([hist[-3:], hist, hist[:3]]), np.ones(5) / 5, mode="same")[
         3:-3
@@ -285,19 +320,125 @@ def wall_yaw(
         and smooth[i] >= _MIN_PEAK_RATIO * smooth.max()
         and smooth[i] > 0
     ]
-    centres = edges[peaks] + 0.5
-    centre = (
-        float(centres[np.argmin(np.abs(centres))])
-        if around_deg is None
-        else float(centres[np.argmax(smooth[peaks])])
-    )
+    return edges[peaks] + 0.5, smooth[peaks]
+
+
+def _recentred(diff: np.ndarray, w: np.ndarray, centre: float) -> float:
+    """``centre`` (deg) re-centred on the directions near it, on narrowing windows."""
     for width in (4.0, 2.0, 1.0):
-        d = diff - centre
+        d = (diff - centre + 90.0) % 180.0 - 90.0
         keep = np.abs(d) <= width
         if not keep.any():
             break
         centre += float(np.average(d[keep], weights=w[keep]))
-    return ref + centre
+    return centre
+
+
+def wall_yaw(
+    normals: np.ndarray, weights: np.ndarray, around_deg: float | None, window_deg: float
+) -> float | None:
+    """Yaw (deg) of the dominant vertical plane's inward normal, in the normals' frame.
+
+    ``around_deg`` restricts the search to ``window_deg`` around it (refinement); None
+    searches every direction (estimation) and, of the well-supported orientations, takes the
+    most frontal one (the largest is often a side wall seen along its length). Returns None
+    when too few wall points are seen.
+    """
+    theta, w = _wall_directions(normals, weights)
+    if not len(theta):
+        return None
+    ref = 0.0 if around_deg is None else around_deg
+    diff = (theta - ref + 90.0) % 180.0 - 90.0
+    if around_deg is not None:
+        keep = np.abs(diff) <= window_deg
+        diff, w = diff[keep], w[keep]
+    if w.sum() < _MIN_WALL_SHARE * weights.sum():
+        return None
+    centres, heights = _orientation_peaks(diff, w)
+    centre = (
+        float(centres[np.argmin(np.abs(centres))])
+        if around_deg is None
+        else float(centres[np.argmax(heights)])
+    )
+    return ref + _recentred(diff, w, centre)
+
+
+def choose_heading(
+    given_deg: float | None, normals: np.ndarray, weights: np.ndarray, params: AlignParams
+) -> HeadingChoice:
+    """The heading to align by: the given one as a prior, weighed against the scan's walls.
+
+    A heading given with the scan (whatever its source: the command line, a sidecar,
+    odometry) is taken as a prior. The scan's well-supported wall orientations
+    (:func:`_orientation_peaks` over every direction, relative to the prior) decide:
+
+    - one lies within ``max_refine_deg`` of the prior: the prior is refined on the strongest
+      wall in that window ("refined"; "given" when refinement is off or finds nothing);
+    - none does (or one beyond the window but within ``prior_search_deg`` holds
+      ``_CLEARLY_STRONGER`` times as much of the scan), but one lies within
+      ``prior_search_deg``: the walls disagree with the prior by more than the refinement may
+      correct, and the nearest of them wins ("estimated"): a drifting odometry yaw should not
+      turn every wall past rule 1's tolerance;
+    - none does: nothing in view says otherwise, and the prior is kept ("given").
+
+    Without a given heading it is estimated from the most frontal well-supported wall
+    orientation (:func:`wall_yaw`), or 0 with no wall in view.
+
+    Parameters
+    ----------
+    given_deg : the given heading, degrees, or None.
+    normals : (M, 3) levelled coarse normals (unit, towards the sensor).
+    weights : (M,) the area each stands for.
+    params : the stage's parameters (``refine_heading``, ``max_refine_deg``).
+    """
+    if given_deg is None:
+        yaw = wall_yaw(normals, weights, None, 90.0)
+        if yaw is None:
+            return HeadingChoice(
+                0.0, "estimated", "no heading given and no vertical planes in view: 0°"
+            )
+        return HeadingChoice(
+            -yaw, "estimated", "no heading given: estimated from the most frontal wall in view"
+        )
+    if not params.refine_heading or params.max_refine_deg <= 0:
+        return HeadingChoice(given_deg, "given", "the given heading, as refinement is off")
+    n_rot = normals @ rot_z(given_deg).T
+    theta, w = _wall_directions(n_rot, weights)
+    if not len(theta) or w.sum() < _MIN_WALL_SHARE * weights.sum():
+        return HeadingChoice(given_deg, "given", "the given heading: no wall in view to check it")
+    centres, heights = _orientation_peaks(theta, w)
+    centres = np.array([_recentred(theta, w, float(c)) for c in centres])
+    near = np.abs(centres) <= params.max_refine_deg
+    reach = ~near & (np.abs(centres) <= params.prior_search_deg)
+    if (
+        near.any()
+        and reach.any()
+        and heights[reach].max() > _CLEARLY_STRONGER * heights[near].max()
+    ):
+        near[:] = False  # a wall just past the window holds clearly more of the scan
+    if near.any():
+        yaw = wall_yaw(n_rot, weights, 0.0, params.max_refine_deg)
+        if yaw is not None and abs(yaw) <= params.max_refine_deg:
+            return HeadingChoice(
+                given_deg - yaw,
+                "refined",
+                f"the given heading refined by {-yaw:+.2f}° on the wall within "
+                f"{params.max_refine_deg:g}° of it",
+            )
+        return HeadingChoice(given_deg, "given", "the given heading: no wall within max_refine_deg")
+    nearest = (
+        float(centres[np.argmin(np.where(reach, np.abs(centres), np.inf))]) if reach.any() else 90.0
+    )
+    if abs(nearest) <= params.prior_search_deg:
+        return HeadingChoice(
+            given_deg - nearest,
+            "estimated",
+            f"the scan's walls disagree with the given heading by {-nearest:+.1f}°, more than "
+            f"max_refine_deg ({params.max_refine_deg:g}°): aligned on the nearest wall in view",
+        )
+    return HeadingChoice(
+        given_deg, "given", f"the given heading: no wall within {params.prior_search_deg:g}° of it"
+    )
 
 
 def align(
@@ -323,33 +464,31 @@ def align(
     if params.level:
         R_level, tilt, note = level_rotation(n_c, w_c, params.max_tilt_deg, p_c)
         notes.append(note)
+    given = None if heading_deg is None else float(heading_deg)
+    if given is not None and points.ndim == 3:
+        _, n_c, w_c = coarse_normals(points, widen=True)
     n_level = n_c @ R_level.T
-    refinement = 0.0
-    if heading_deg is None:
-        yaw = wall_yaw(n_level, w_c, None, 90.0)
-        if yaw is None:
-            psi, source = 0.0, "estimated"
-            notes.append("heading estimated as 0°: no vertical planes in view")
-        else:
-            psi, source = -yaw, "estimated"
-            notes.append(f"heading estimated from the dominant wall: {psi:.2f}°")
-        given = None
+    chosen = choose_heading(given, n_level, w_c, params)
+    psi = (chosen.heading_deg + 180.0) % 360.0 - 180.0
+    refinement = 0.0 if given is None else (psi - given + 180.0) % 360.0 - 180.0
+    source = "estimated" if given is None else (heading_source or "cli")
+    if given is None:
+        notes.append(f"heading {psi:.2f}°: {chosen.reason}")
+    elif chosen.choice == "given":
+        notes.append(f"heading not refined: {chosen.reason}")
     else:
-        given = float(heading_deg)
-        source = heading_source or "cli"
-        psi = given
-        if params.refine_heading and params.max_refine_deg > 0:
-            n_rot = n_level @ rot_z(given).T
-            yaw = wall_yaw(n_rot, w_c, 0.0, params.max_refine_deg)
-            if yaw is not None and abs(yaw) <= params.max_refine_deg:
-                refinement = -yaw
-                psi = given + refinement
-                notes.append(f"heading refined by {refinement:+.2f}° on the dominant wall")
-            else:
-                notes.append("heading not refined: no wall within max_refine_deg")
-    psi = (psi + 180.0) % 360.0 - 180.0
+        notes.append(f"heading {chosen.choice} ({refinement:+.2f}°): {chosen.reason}")
     R = rot_z(psi) @ R_level
     aligned = rotate_points(points, R)
     return AlignResult(
-        aligned, R, float(psi), source, given, float(refinement), float(tilt), tuple(notes)
+        aligned,
+        R,
+        float(psi),
+        source,
+        given,
+        float(refinement),
+        float(tilt),
+        tuple(notes),
+        chosen.choice,
+        chosen.reason,
     )

@@ -115,6 +115,14 @@ class AlignParams(_Validated):
     max_refine_deg: float = _num(
         8.0, 0.0, 45.0, "deg", "largest correction the refinement may apply"
     )
+    prior_search_deg: float = _num(
+        40.0,
+        0.0,
+        89.0,
+        "deg",
+        "walls this near a given heading but past max_refine_deg overrule it (it is a prior)",
+        1.0,
+    )
 
 
 @dataclass(frozen=True)

@@ -179,6 +179,8 @@ def to_json(result: PipelineResult, file: str | None = None) -> dict[str, Any]:
         "heading_source": a.heading_source,
         "heading_given_deg": None if a.heading_given_deg is None else round(a.heading_given_deg, 3),
         "heading_refinement_deg": round(a.heading_refinement_deg, 3),
+        "heading_choice": a.heading_choice,
+        "heading_reason": a.heading_reason,
         "tilt_deg": round(a.tilt_deg, 3),
         "reason": d.reason,
         "rules": [

@@ -134,3 +134,49 @@ def test_rotate_points_is_the_single_precision_product_with_fused_steps() -> Non
     np.testing.assert_allclose(got, pts @ R.T, rtol=0, atol=1e-5, equal_nan=True)
     quarter = rotate_points(np.array([1.0, 0.0, 0.0]), rot_z(90.0))
     np.testing.assert_allclose(quarter, [0.0, 1.0, 0.0], rtol=0, atol=1e-7)
+
+
+# --------------------------------------------------------------------------------------------
+# the given heading as a prior (choose_heading)
+
+
+@pytest.mark.parametrize(
+    ("error", "choice"),
+    [(0.0, "refined"), (4.0, "refined"), (-15.0, "estimated"), (22.0, "estimated")],
+)
+def test_a_given_heading_is_a_prior_that_the_walls_can_overrule(error: float, choice: str) -> None:
+    xy = robot_at(2.5, 70.0)
+    psi = heading_towards(xy)
+    pts = render(wall_with_door(), xy, psi, noise_m=0.003)
+    res = align(pts, psi + error, "odometry", AlignParams())
+    assert res.heading_choice == choice, res.heading_reason
+    assert res.heading_deg == pytest.approx(psi, abs=0.6)
+    assert res.heading_source == "odometry"  # any source is a prior; none is special
+    assert res.heading_given_deg == pytest.approx(psi + error)
+    assert res.heading_refinement_deg == pytest.approx(-error, abs=0.6)
+    assert res.heading_reason and res.heading_reason in " ".join(res.notes)
+    if choice == "estimated":
+        assert "disagree with the given heading" in res.heading_reason
+
+
+def test_choose_heading_keeps_a_prior_nothing_contradicts() -> None:
+    from rbcdd.align import HEADING_CHOICES, choose_heading, coarse_normals
+
+    xy = robot_at(2.5, 90.0)
+    psi = heading_towards(xy)
+    _, normals, weights = coarse_normals(render(wall_with_door(), xy, psi))
+    choices = [
+        choose_heading(psi + 3.0, normals, weights, AlignParams(refine_heading=False)),
+        choose_heading(psi + 60.0, normals, weights, AlignParams()),  # past any wall's reach
+        choose_heading(psi + 3.0, normals[:0], weights[:0], AlignParams()),  # no wall in view
+        choose_heading(None, normals, weights, AlignParams()),
+    ]
+    assert [c.choice for c in choices] == ["given", "given", "given", "estimated"]
+    assert choices[0].heading_deg == psi + 3.0 and choices[1].heading_deg == psi + 60.0
+    assert choices[3].heading_deg == pytest.approx(psi, abs=1.0)
+    assert all(c.choice in HEADING_CHOICES and c.reason for c in choices)
+    # a wall 11 degrees off is past the refinement's 8 degrees, within its reach at 12
+    wide = choose_heading(psi + 11.0, normals, weights, AlignParams(max_refine_deg=12.0))
+    assert wide.choice == "refined" and wide.heading_deg == pytest.approx(psi, abs=0.6)
+    past = choose_heading(psi + 11.0, normals, weights, AlignParams())
+    assert past.choice == "estimated" and past.heading_deg == pytest.approx(psi, abs=0.6)

@@ -72,6 +72,8 @@ def test_json_follows_the_contract(door_scan) -> None:  # type: ignore[no-untype
     assert back["file"] == "door.pcd"
     assert back["closed_door"] is True
     assert back["heading_source"] == "cli"
+    assert back["heading_choice"] in ("given", "refined", "estimated")
+    assert isinstance(back["heading_reason"], str) and back["heading_reason"]
     door = back["doors"][0]
     assert set(door) >= {"center_sensor", "width_m", "height_m", "clipped"}
     assert set(door["clipped"]) == {"left", "right", "top", "bottom"}

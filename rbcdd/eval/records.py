@@ -88,6 +88,7 @@ class EvalRecord:
     reason : the pipeline's one-sentence reason.
     n_planes : planes the pipeline found.
     heading_deg, heading_source : the heading used and where it came from.
+    heading_choice : what the alignment decided about it ("given", "refined", "estimated").
     timings_ms : ``load`` (read or simulate) and each pipeline stage, plus ``total``.
     error : why the scan failed (it could not be loaded, or a stage failed), else None.
     """
@@ -108,6 +109,7 @@ class EvalRecord:
     n_planes: int | None = None
     heading_deg: float | None = None
     heading_source: str | None = None
+    heading_choice: str | None = None
     timings_ms: dict[str, float] = field(default_factory=dict)
     error: str | None = None
 
@@ -167,6 +169,7 @@ class EvalRecord:
             "n_planes": self.n_planes,
             "heading_deg": round_or_none(self.heading_deg),
             "heading_source": self.heading_source,
+            "heading_choice": self.heading_choice,
             "timings_ms": {k: round(v, 3) for k, v in self.timings_ms.items()},
             "error": self.error,
         }
@@ -235,6 +238,7 @@ class EvalRecord:
             n_planes=None if d.get("n_planes") is None else int(_number(d, "n_planes") or 0),
             heading_deg=_number(d, "heading_deg"),
             heading_source=_text(d, "heading_source"),
+            heading_choice=_text(d, "heading_choice"),
             timings_ms={str(k): float(v) for k, v in timings.items()},
             error=_text(d, "error"),
         )
@@ -388,6 +392,7 @@ def record_from_result(
         n_planes=len(result.planes.planes),
         heading_deg=float(result.align.heading_deg),
         heading_source=result.align.heading_source,
+        heading_choice=getattr(result.align, "heading_choice", None),
         timings_ms=timings,
     )
 
