@@ -363,7 +363,10 @@ def test_on_floor_asks_nothing_when_the_foot_or_the_floor_is_not_seen() -> None:
 
 def test_a_bottom_edge_hidden_by_the_wall_face_is_a_sill_and_must_meet_the_floor() -> None:
     sill = _box(**_clipped("bottom", "occluded", 0.1))  # foot at z = -1
-    k = on_floor(sill, -1.5, 0.1, P)
+    # seen from above its bottom edge (the sensor at z = 0), the sill's edge hides nothing
+    assert on_floor(sill, -1.5, 0.1, P).value == pytest.approx(0.5)
+    sill = _box(center=(2.0, 0.0, 1.5), **_clipped("bottom", "occluded", 0.1))  # foot at 0.5
+    k = on_floor(sill, 0.0, 0.1, P)
     hidden = geometry._hidden_strip(sill, 1, -1, 0.1)
     assert 0 < hidden < 0.1
     assert not k.passed and k.value == pytest.approx(0.5 - hidden)
@@ -372,10 +375,10 @@ def test_a_bottom_edge_hidden_by_the_wall_face_is_a_sill_and_must_meet_the_floor
         f"bottom edge hidden by the wall face (a sill): +{0.5 - hidden:.2f} m above the floor "
         f"once the {hidden:.2f} m such an edge can hide is allowed for"
     )
-    assert on_floor(sill, -1.0 - hidden, 0.1, P).passed
+    assert on_floor(sill, 0.5 - hidden, 0.1, P).passed
     # hidden by something else than the wall face, or with no depth to compare: not a sill
-    assert on_floor(sill, -1.5, 0.3, P).detail == "bottom edge not seen"
-    assert on_floor(sill, -1.5, None, P).detail == "bottom edge not seen"
+    assert on_floor(sill, 0.0, 0.3, P).detail == "bottom edge not seen"
+    assert on_floor(sill, 0.0, None, P).detail == "bottom edge not seen"
 
 
 # the wall-support search --------------------------------------------------------------------

@@ -28,6 +28,7 @@ from rbcdd.rules.results import (
     SizeCheck,
 )
 from rbcdd.rules.support import (
+    FaceBelow,
     SideSupport,
     WallBehind,
     _hidden_by_furniture,
@@ -254,38 +255,31 @@ def height(
     members: Mapping[int, np.ndarray],
     floor_z: float | None,
     params: RuleParams,
+    recess_m: float | None = None,
+    below: FaceBelow | None = None,
 ) -> SizeCheck:
     """Rule 4's height: does the interval of heights consistent with what was seen meet
     ``door_height_m`` ± ``height_tol_m`` (:func:`_interval_check`)?
 
-    A clipped top edge extends it by the strip a head jamb in front hides or, lost in missing
-    returns, up to a supporting wall running on just above it; a clipped bottom edge down to
-    the floor; otherwise without bound.
+    A clipped edge extends it by what can hide there (:func:`_hidden_beyond`): the strip a
+    head jamb or the wall face below the opening (a sill, at the frame depth ``recess_m``,
+    rule 3's value, or that of the face seen running on below it, ``below``) hides, or the
+    stretch up to a supporting wall running on just beyond an
+    edge lost in missing returns; a clipped bottom edge reaches at most down to the floor;
+    otherwise without bound. The wall face seen directly above and below bounds an opening
+    as the walls beside it do.
     """
     floor_z = _floor_at_foot(e, floor_z, params)[0]
     h_lo = float(e.size[1])
+    supports = [(s.recess_m, members[s.plane_id]) for s in support if s is not None and s.is_plane]
     h_hi = h_lo
     if e.clipped.get("top"):
-        # hidden behind a head jamb or lintel in front: a strip of the frame's depth times the
-        # tangent of the view angle; cut by the image border or missing data: unknown
-        depth_top = e.occluder_depth.get("top", math.nan)
-        supports = [
-            (s.recess_m, members[s.plane_id]) for s in support if s is not None and s.is_plane
-        ]
-        above = _wall_above(e, supports) if e.clip_reason.get("top") == "missing" else None
-        if e.clip_reason.get("top") == "occluded" and math.isfinite(depth_top):
-            h_hi += _hidden_strip(e, 1, 1, depth_top)
-        elif above is not None and above[0] <= params.max_gap_m:
-            # missing returns at the top, but the supporting wall runs on just above it: the
-            # plane ends there, less what the wall's edge hides
-            h_hi += max(above[0], 0.0) + _hidden_strip(e, 1, 1, above[1]) + _EDGE_SLACK_M
-        else:
-            h_hi = math.inf
+        h_hi += _hidden_beyond(e, "top", supports, None, params)
     if e.clipped.get("bottom"):
+        extra = _hidden_beyond(e, "bottom", supports, _sill_depth(e, recess_m, below), params)
         if floor_z is not None:  # a hidden bottom edge is at most down at the floor
-            h_hi += max(0.0, _foot_z(e) - floor_z) + _EDGE_SLACK_M
-        else:
-            h_hi = math.inf
+            extra = min(extra, max(0.0, _foot_z(e) - floor_z) + _EDGE_SLACK_M)
+        h_hi += extra
     check = _interval_check(
         4,
         "height",
@@ -296,6 +290,51 @@ def height(
         params.min_seen_fraction,
     )
     return SizeCheck(check, (h_lo, h_hi))
+
+
+def _sill_depth(e: Extent, recess_m: float | None, below: FaceBelow | None) -> float | None:
+    """The depth in front of the plane of the wall face occluding its bottom edge (a sill), or
+    None: the edge is occluded at the frame depth ``recess_m`` or at the depth of the face
+    seen running on below it (``below``)."""
+    depth = e.occluder_depth.get("bottom", math.nan)
+    if not (e.clipped.get("bottom") and e.clip_reason.get("bottom") == "occluded"):
+        return None
+    for face in (recess_m, None if below is None else below.recess_m):
+        if face is not None and math.isfinite(depth) and abs(depth - face) <= _face_tol(face):
+            return depth
+    return None
+
+
+def _hidden_beyond(
+    e: Extent,
+    side: str,
+    supports: list[tuple[float, np.ndarray]],
+    sill_m: float | None,
+    params: RuleParams,
+) -> float:
+    """How far (m) the plane can run on beyond its clipped ``side`` ("top" or "bottom"),
+    infinite when nothing seen bounds it.
+
+    Occluded: by the strip its occluder hides (a head jamb, a lintel; at the bottom only the
+    wall face itself, a sill ``sill_m`` in front (:func:`_sill_depth`): a door's foot is not
+    hidden by the wall, and furniture in front of it bounds nothing). Lost in missing returns:
+    up to a supporting wall whose points run on just beyond the edge (within ``max_gap_m``),
+    plus what that wall's edge hides.
+    """
+    sign = 1 if side == "top" else -1
+    reason = e.clip_reason.get(side)
+    depth = e.occluder_depth.get(side, math.nan)
+    if reason == "occluded" and math.isfinite(depth) and (sign > 0 or sill_m is not None):
+        # a sill hides the bottom only from below; the top keeps the head jamb's strip
+        return _hidden_strip(e, 1, sign, depth, outward_only=sign < 0)
+    if reason == "missing":
+        beyond = _wall_above(e, supports, sign)
+        if beyond is not None and beyond[0] <= params.max_gap_m:
+            # the supporting wall runs on just beyond the edge: the plane ends there, less
+            # what the wall's edge hides
+            hidden = _hidden_strip(e, 1, sign, beyond[1], outward_only=sign < 0)
+            return max(beyond[0], 0.0) + hidden + _EDGE_SLACK_M
+    return math.inf
 
 
 def fill(e: Extent, params: RuleParams) -> Check:
@@ -313,29 +352,30 @@ def fill(e: Extent, params: RuleParams) -> Check:
     )
 
 
-def on_floor(e: Extent, floor_z: float | None, recess_m: float | None, params: RuleParams) -> Check:
+def on_floor(
+    e: Extent,
+    floor_z: float | None,
+    recess_m: float | None,
+    params: RuleParams,
+    below: FaceBelow | None = None,
+) -> Check:
     """Rule 4's on_floor: a hinged door stands on the floor, so a measured bottom edge must be
     within ``max_floor_gap_m`` of it; the value is the gap (m, + above the floor).
 
     A bottom edge hidden by the wall's own face (its occluder at the frame depth ``recess_m``,
     rule 3's value) is a sill: the wall runs on below the opening, which can then hide only a
     strip of the frame depth times the tangent of the view angle; a door's foot is not hidden
-    that way. An edge hidden otherwise, or no floor under the plane, asks nothing (no value).
+    that way. With the floor in view the gap is measured to it; without, the wall face seen
+    running on directly below (``below``, :func:`~rbcdd.rules.support.face_below`) bounds it
+    from below, as the floor under that face can be no higher; so it does for a bottom edge
+    that was seen. An edge hidden
+    otherwise, or no floor and no face below, asks nothing (no value).
     """
     bottom = _foot_z(e)
     floor_z, floor_above = _floor_at_foot(e, floor_z, params)
-    depth_bottom = e.occluder_depth.get("bottom", math.nan)
-    sill = (
-        e.clipped.get("bottom")
-        and e.clip_reason.get("bottom") == "occluded"
-        and floor_z is not None
-        and recess_m is not None
-        and math.isfinite(depth_bottom)
-        and abs(depth_bottom - recess_m) <= _face_tol(recess_m)
-    )
-    if sill:
-        assert floor_z is not None
-        hidden = _hidden_strip(e, 1, -1, depth_bottom)
+    sill = _sill_depth(e, recess_m, below)
+    if sill is not None and floor_z is not None:
+        hidden = _hidden_strip(e, 1, -1, sill, outward_only=True)
         gap = bottom - floor_z - hidden
         return Check(
             4,
@@ -347,6 +387,25 @@ def on_floor(e: Extent, floor_z: float | None, recess_m: float | None, params: R
             "m",
             f"bottom edge hidden by the wall face (a sill): {gap:+.2f} m above the floor "
             f"once the {hidden:.2f} m such an edge can hide is allowed for",
+        )
+    if floor_z is None and below is not None:
+        # whatever hides the bottom edge stands no further in front than the face does
+        depth = below.recess_m if sill is None else max(sill, below.recess_m)
+        hidden = (
+            _hidden_strip(e, 1, -1, depth, outward_only=True) if e.clipped.get("bottom") else 0.0
+        )
+        gap = below.run_m - hidden
+        return Check(
+            4,
+            "on_floor",
+            gap,
+            params.max_floor_gap_m,
+            gap <= params.max_floor_gap_m,
+            params.max_floor_gap_m - gap,
+            "m",
+            f"the wall face runs on {below.run_m:.2f} m below the bottom edge, so it stands at "
+            f"least {gap:+.2f} m above the floor (not in view) once the {hidden:.2f} m the "
+            f"face's edge can hide is allowed for (±{params.max_floor_gap_m:g} m allowed)",
         )
     if e.clipped.get("bottom") or floor_z is None:
         why = "bottom edge not seen" if e.clipped.get("bottom") else "no floor in view"

@@ -3,6 +3,7 @@ candidates ranked, the verdict, its reason, and each plane's role)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -28,18 +29,23 @@ from rbcdd.rules.geometry import (
     _clamp,
     _floor_at_foot,
     _floor_under,
+    _foot_z,
 )
 from rbcdd.rules.results import (
     Candidate,
+    Check,
     Decision,
 )
 from rbcdd.rules.support import (
     SideSupport,
     Surroundings,
+    face_below,
     wall_behind,
     wall_extensions,
     wall_support,
 )
+
+_FAR_NOISE_RATIO = 3.0  # a plane's inlier distance this many recess_min_m deep: see below
 
 
 def decide(
@@ -118,16 +124,26 @@ def evaluate_candidate(
     behind = wall_behind(door, e, around, params)
     depth = recess(e, support, behind, walls, params)
     across = width(e, support, params)
-    up = height(e, support, around.members, floor_z, params)
-    checks = (
+    below = face_below(door, e, around, params)
+    if (
+        below is not None
+        and floor_z is not None
+        and _foot_z(e) - below.run_m < floor_z - params.max_floor_gap_m
+    ):
+        # the wall face runs on below that horizontal plane (a niche's sill, a shelf board):
+        # it is not the floor under this plane
+        floor_z = None
+    up = height(e, support, around.members, floor_z, params, depth.value, below)
+    checks: tuple[Check, ...] = (
         parallel(door, support, walls, params),
         between_walls(e, support, walls, params),
         depth,
         across.check,
         up.check,
         fill(e, params),
-        on_floor(e, floor_z, depth.value, params),
+        on_floor(e, floor_z, depth.value, params, below),
     )
+    checks = _with_range_note(checks, door, e, params)
     width_m, height_m, center = _best_estimate(
         e, support, across.interval, up.interval, floor_z, params
     )
@@ -143,6 +159,26 @@ def evaluate_candidate(
         center,
         dict(e.clipped),
     )
+
+
+def _with_range_note(
+    checks: tuple[Check, ...], door: Plane, e: Extent, params: RuleParams
+) -> tuple[Check, ...]:
+    """``checks`` with a note on the first failing one when the plane is too far for a frame
+    to show: its depth noise (its inlier distance, which the planes stage widens to the noise
+    it measures) is ``_FAR_NOISE_RATIO`` times ``recess_min_m`` or more, so a leaf recessed
+    less than that may have been taken into its wall's plane, or its wall into it. The
+    verdict is the rules'; the note says what it could not see."""
+    fail = next((i for i, c in enumerate(checks) if not c.passed), None)
+    if fail is None or door.threshold < _FAR_NOISE_RATIO * params.recess_min_m:
+        return checks
+    at = float(np.linalg.norm(e.center))
+    note = (
+        f"; at {at:.1f} m this plane's depth noise is {door.threshold:.2f} m, as deep as a "
+        "shallow frame: a door there may not be told from its wall"
+    )
+    c = checks[fail]
+    return (*checks[:fail], dataclasses.replace(c, detail=c.detail + note), *checks[fail + 1 :])
 
 
 def _best_estimate(

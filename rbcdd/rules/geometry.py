@@ -150,14 +150,21 @@ def _deep_occluder(e: Extent, name: str, params: RuleParams) -> float | None:
     return None
 
 
-def _hidden_strip(e: Extent, axis: int, sign: int, depth: float) -> float:
+def _hidden_strip(
+    e: Extent, axis: int, sign: int, depth: float, outward_only: bool = False
+) -> float:
     """Width (m) of the strip of plane an edge at ``depth`` in front of it hides from the sensor.
 
     The edge of the box along ``axis`` (0 width, 1 height) on side ``sign``; the strip is the
     depth times the tangent of the angle between the ray to that edge and the plane's normal,
-    in the plane of the normal and that axis.
+    in the plane of the normal and that axis. ``outward_only``: an edge in front of the plane
+    hides what lies beyond the plane's edge only from a sensor beyond that edge's line (a
+    lintel hides a niche's top from above, its sill its bottom from below); 0 otherwise.
     """
-    edge = e.center + e.axes[:, axis] * sign * e.size[axis] / 2
+    half = e.size[axis] / 2
+    if outward_only and sign * float(-e.center @ e.axes[:, axis]) <= half:
+        return 0.0
+    edge = e.center + e.axes[:, axis] * sign * half
     ray = edge / max(float(np.linalg.norm(edge)), 1e-9)
     along = abs(float(ray @ e.axes[:, axis]))
     across = max(abs(float(ray @ e.axes[:, 2])), 1e-3)

@@ -44,6 +44,8 @@ from rbcdd.rules.geometry import (
     _occluded_strip,
 )
 
+_FACE_NOISE_RATIO = 2.0  # a wall face this many inlier distances in front bounds a foot
+
 
 @dataclass(frozen=True)
 class Surroundings:
@@ -198,21 +200,65 @@ def _hidden_by_furniture(
     return None
 
 
-def _wall_above(e: Extent, walls: list[tuple[float, np.ndarray]]) -> tuple[float, float] | None:
-    """``(gap, recess)``: how far above the box's top edge the nearest of ``walls`` (each its
-    recess and points) has returns across the box's width (2nd percentile of their heights
-    over the edge, m), and that wall's recess; None when none has ``_EXTENSION_MIN_POINTS``
-    there."""
+def _wall_above(
+    e: Extent, walls: list[tuple[float, np.ndarray]], sign: int = 1
+) -> tuple[float, float] | None:
+    """``(gap, recess)``: how far above the box's top edge (``sign`` -1: below its bottom
+    edge) the nearest of ``walls`` (each its recess and points) has returns across the box's
+    width (2nd percentile of their distances beyond the edge, m), and that wall's recess;
+    None when none has ``_EXTENSION_MIN_POINTS`` there."""
     half = e.size / 2
     best: tuple[float, float] | None = None
     for recess_m, pts in walls:
         rel = (pts - e.center) @ e.axes[:, :2]
-        b = rel[(np.abs(rel[:, 0]) <= half[0]) & (rel[:, 1] >= half[1] - _EDGE_SLACK_M), 1]
+        up = rel[:, 1] * sign
+        b = up[(np.abs(rel[:, 0]) <= half[0]) & (up >= half[1] - _EDGE_SLACK_M)]
         if len(b) < _EXTENSION_MIN_POINTS:
             continue
         gap = float(np.percentile(b, 2)) - half[1]
         if best is None or gap < best[0]:
             best = (gap, recess_m)
+    return best
+
+
+class FaceBelow(NamedTuple):
+    """The wall face running on directly below a plane's bottom edge (:func:`face_below`):
+    how far down it runs from the edge (m) and how far in front of the plane it stands (m)."""
+
+    run_m: float
+    recess_m: float
+
+
+def face_below(
+    door: Plane, e: Extent, around: Surroundings, params: RuleParams
+) -> FaceBelow | None:
+    """The wall face directly below a plane's bottom edge, across the middle of its width: a
+    wall standing in front of the plane by at most a frame's depth (``recess_max_m``, a casing
+    proud of it included) whose returns start within ``max_gap_m`` below the edge; how far
+    down they run (98th percentile) and that wall's depth in front of the plane. None when no
+    wall has ``_EXTENSION_MIN_POINTS`` there, nor one nearer the plane than
+    ``_FACE_NOISE_RATIO`` times either plane's inlier distance (far away, the leaf's foot and
+    its wall can fall into one plane).
+
+    A door's opening reaches the floor; a niche, a shelf recess or a window has the wall face
+    below it, and how far that runs down is how high above the floor the opening starts, at
+    the least, even when the floor itself is out of view.
+    """
+    half = e.size / 2
+    best: FaceBelow | None = None
+    for w in around.walls:
+        r = _recess_of(w, door, e)
+        if r is None or not 0 < r <= params.recess_max_m + _CASING_PROUD_M:
+            continue
+        if r < _FACE_NOISE_RATIO * max(w.threshold, door.threshold):
+            continue  # within the planes' noise (far away) the face may be the plane's own foot
+        rel = (around.members[w.id] - e.center) @ e.axes[:, :2]
+        below = -rel[(np.abs(rel[:, 0]) <= 0.8 * half[0]) & (rel[:, 1] < -half[1]), 1] - half[1]
+        if len(below) < _EXTENSION_MIN_POINTS or float(np.percentile(below, 2)) > params.max_gap_m:
+            continue
+        run = float(np.percentile(below, 98))
+        if best is None or run > best.run_m:
+            best = FaceBelow(run, r)
     return best
 
 
