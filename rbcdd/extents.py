@@ -23,6 +23,7 @@ from functools import partial
 
 import numpy as np
 from numba import njit
+from scipy import ndimage
 from scipy.spatial import ConvexHull, QhullError
 
 from rbcdd.normals import NormalsResult
@@ -40,6 +41,10 @@ _SHADOW_PX = 3
 _SHADOW_MAX_PX = 12
 _PROJECTOR_BASELINE_M = 0.075
 _Z = np.array([0.0, 0.0, 1.0])
+# a plane with an inlier distance this wide (m; far away, the planes stage widens it to the
+# noise) is boxed on its core points (_core_points), not on every inlier
+_CORE_THRESHOLD_M = 0.05
+_CORE_SHARE = 0.35
 
 
 @dataclass(frozen=True)
@@ -592,6 +597,25 @@ def _band_seen_through(
     return behind >= max(_THROUGH_SHARE * expected, 3.0)
 
 
+def _core_points(pts: np.ndarray, labels: np.ndarray, p: Plane, idx: np.ndarray) -> np.ndarray:
+    """(M,) bool over plane ``p``'s points (flat indices ``idx`` into the grid ``labels``):
+    those whose 3 x 3 neighbourhood of the plane's points lies within ``_CORE_SHARE`` of its
+    inlier distance of it on average.
+
+    A far plane's inlier distance is as wide as its noise, as deep as a frame: the strips of
+    a casing or a jamb beside a leaf fall within it and would widen its box. A strip's returns
+    stand off the plane together, a surface's noise averages out over a neighbourhood.
+    """
+    grid = np.zeros(labels.shape)
+    mask = labels == p.id
+    grid.flat[idx] = pts[idx] @ p.normal + p.offset
+    total = ndimage.uniform_filter(grid, size=3, mode="constant")
+    count = ndimage.uniform_filter(mask.astype(np.float64), size=3, mode="constant")
+    mean = total.flat[idx] / np.maximum(count.flat[idx], 1e-9)
+    core = np.abs(mean) < _CORE_SHARE * p.threshold
+    return core if core.sum() >= 3 else np.ones(len(idx), dtype=bool)
+
+
 def measure_extents(
     normals: NormalsResult, planes: PlanesResult, params: ExtentParams
 ) -> ExtentsResult:
@@ -611,7 +635,10 @@ def measure_extents(
     fills = []
     angle = normals.pixel_angle if np.isfinite(normals.pixel_angle) else None
     for p in planes.planes:
-        on = pts[order[bounds[p.id] : bounds[p.id + 1]]]
+        idx = order[bounds[p.id] : bounds[p.id + 1]]
+        on = pts[idx]
+        if normals.organized and p.threshold >= _CORE_THRESHOLD_M:
+            on = on[_core_points(pts, planes.labels, p, idx)]
         boxes.append(box_of(on, p, params.method))
         through = partial(_band_seen_through, normals, p, *boxes[-1])
         fills.append(_fill(on, *boxes[-1], angle, through))

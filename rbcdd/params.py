@@ -191,6 +191,15 @@ class SegmentParams(_Validated):
         "split layers along the dominant layer's plane, on robust spreads (finds leaves 3-5 cm "
         "deep in wide walls; about 5 ms slower)",
     )
+    robust_beyond_m: float = _num(
+        3.5,
+        0.0,
+        20.0,
+        "m",
+        "regions further away (median range) split on robust layers whatever robust_layers "
+        "says: there the depth steps are as deep as a frame",
+        0.1,
+    )
     layer_gap_m: float = _num(
         0.02, 0.0, 0.5, "m", "least offset between layers that are split", 0.005
     )

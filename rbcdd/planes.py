@@ -34,6 +34,10 @@ _MAX_ADAPTIVE_M = 0.12
 # planes whose normals are within this angle are parallel layers for the grow-back: between two
 # set further apart than the inlier distance, a point goes to the nearer
 _PARALLEL_COS = math.cos(math.radians(10.0))
+# parallel planes at least this far apart (m), and this share of the claiming plane's inlier
+# distance, are two layers in grow-back, whichever is larger
+_LAYER_MIN_M = 0.03
+_LAYER_SHARE = 0.4
 
 
 @dataclass(frozen=True)
@@ -363,7 +367,9 @@ def _grow_back(
     parallel planes (normals within 10°) further apart than the inlier distance (the wall and
     the leaf recessed behind it, whose noisy returns overlap in depth in far scans) a point is
     claimable, whichever plane is larger, only when its 3 x 3 neighbourhood lies nearer the
-    claiming plane on average.
+    claiming plane on average; so are two parallel planes nearer than the inlier distance but
+    ``_LAYER_MIN_M`` and ``_LAYER_SHARE`` of it apart (in far scans a frame is no deeper than
+    the noise), judged on 5 x 5 neighbourhoods.
     """
     if not planes or reach <= 0:
         return labels
@@ -411,14 +417,14 @@ def _dilate_rows(mask: np.ndarray, reach: int) -> np.ndarray:
 
 @njit(cache=True)
 def _local_mean(
-    points: np.ndarray, valid: np.ndarray, r: int, c: int
+    points: np.ndarray, valid: np.ndarray, r: int, c: int, half: int = 1
 ) -> tuple[float, float, float]:
-    """Mean of the valid points in the 3 x 3 neighbourhood of grid cell (r, c)."""
+    """Mean of the valid points in the (2 half + 1)-square neighbourhood of grid cell (r, c)."""
     h, w = valid.shape
     sx = sy = sz = 0.0
     k = 0
-    for a in range(max(r - 1, 0), min(r + 2, h)):
-        for b in range(max(c - 1, 0), min(c + 2, w)):
+    for a in range(max(r - half, 0), min(r + half + 1, h)):
+        for b in range(max(c - half, 0), min(c + half + 1, w)):
             if valid[a, b]:
                 sx += points[a, b, 0]
                 sy += points[a, b, 1]
@@ -483,12 +489,15 @@ def _grow_back_kernel(
                         m = normal_of[lab]
                         if abs(m[0] * nx + m[1] * ny + m[2] * nz) > _PARALLEL_COS:
                             s_own = x * m[0] + y * m[1] + z * m[2] + offset_of[lab]
-                            if abs(s - s_own) > thr:
-                                # two parallel layers further apart than the inlier distance
-                                # (a wall and the leaf recessed behind it): the nearer takes
-                                # it, judged on the mean of its 3 x 3 neighbourhood, as one
-                                # return's noise can carry it nearer the other layer
-                                mx, my, mz = _local_mean(points, valid, r0 + a, c0 + b)
+                            apart = abs(s - s_own)
+                            if apart > thr or apart > max(_LAYER_MIN_M, _LAYER_SHARE * thr):
+                                # two parallel layers (a wall and the leaf recessed behind
+                                # it): the nearer takes it, judged on the mean of its 3 x 3
+                                # neighbourhood, as one return's noise can carry it nearer the
+                                # other layer; 5 x 5 for layers nearer than the inlier
+                                # distance (far scans, whose noise is as deep as a frame)
+                                half = 1 if apart > thr else 2
+                                mx, my, mz = _local_mean(points, valid, r0 + a, c0 + b, half)
                                 ok = abs(mx * nx + my * ny + mz * nz + off) < abs(
                                     mx * m[0] + my * m[1] + mz * m[2] + offset_of[lab]
                                 )

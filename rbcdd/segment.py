@@ -441,7 +441,10 @@ def _split_layers_grid(
             mask = out[sl] == r
             if mask.sum() < 2 * params.min_region_size:
                 continue
-            found = _two_layers(pts[sl], nrm[sl], mask, params)
+            inside = pts[sl][mask]
+            rng = np.linalg.norm(inside[:: max(1, len(inside) // _MEDIAN_SAMPLES)], axis=1)
+            robust = params.robust_layers or float(np.median(rng)) > params.robust_beyond_m
+            found = _two_layers(pts[sl], nrm[sl], mask, params, robust)
             if found is None:
                 continue
             block = out[sl]
@@ -456,9 +459,9 @@ def _split_layers_grid(
                         # examined again (offsets of its own) when the offsets at hand already
                         # show a further step in it, or (robust_layers) when it is large: a wall
                         # and the leaf in it can hide behind the step to a ceiling beyond them
-                        if (
-                            params.robust_layers and np.count_nonzero(part) >= _REEXAMINE_POINTS
-                        ) or _parts(smooth[part], params) is not None:
+                        if (robust and np.count_nonzero(part) >= _REEXAMINE_POINTS) or _parts(
+                            smooth[part], params, robust
+                        ) is not None:
                             created.append(next_id)
                         next_id += 1
             out[sl] = block
@@ -468,7 +471,11 @@ def _split_layers_grid(
 
 
 def _two_layers(
-    block_pts: np.ndarray, block_nrm: np.ndarray, mask: np.ndarray, params: SegmentParams
+    block_pts: np.ndarray,
+    block_nrm: np.ndarray,
+    mask: np.ndarray,
+    params: SegmentParams,
+    robust: bool = False,
 ) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray] | None:
     """The near and far layer (masks) of the region ``mask`` in an image block, and the
     smoothed offsets that parted them; None when its offsets do not part into two well
@@ -478,7 +485,8 @@ def _two_layers(
     plane fitted to all the points tilts to pass between the layers). On quantized depth that
     median can be off by half a degree, and over a wall 4 m wide it spreads the wall's own
     offsets evenly over 4 cm, past a leaf recessed 4 cm behind it (and Otsu's threshold then
-    cuts the wall itself). With ``robust_layers`` the offsets along the median are smoothed
+    cuts the wall itself). With ``robust`` (``robust_layers``, or a region further than
+    ``robust_beyond_m``) the offsets along the median are smoothed
     (:func:`_smoothed_offsets`), the points moved to them, and the plane that best holds
     those within half ``layer_gap_m`` (:func:`_dominant_normal`) gives the normal instead.
     """
@@ -489,12 +497,12 @@ def _two_layers(
     centred = inside - inside.mean(axis=0)
     den = np.maximum(ndimage.uniform_filter(mask.astype(np.float64), size=5, mode="constant"), 1e-9)
     smooth = _smoothed_offsets(centred @ n_r, mask, den)
-    if params.robust_layers:
+    if robust:
         denoised = centred + (smooth[mask] - centred @ n_r)[:, None] * n_r
         n_d = _dominant_normal(denoised, n_r, 0.5 * params.layer_gap_m)
         if n_d is not None:
             smooth = _smoothed_offsets(centred @ n_d, mask, den)
-    t = _parts(smooth[mask], params)
+    t = _parts(smooth[mask], params, robust)
     if t is None:
         return None
     return (mask & (smooth <= t), mask & (smooth > t)), smooth
@@ -547,18 +555,17 @@ def _dominant_normal(pts: np.ndarray, guess: np.ndarray, band: float) -> np.ndar
     return n
 
 
-def _parts(vals: np.ndarray, params: SegmentParams) -> float | None:
+def _parts(vals: np.ndarray, params: SegmentParams, robust: bool = False) -> float | None:
     """Otsu's threshold of smoothed offsets ``vals`` when it parts them into two groups of
     ``min_region_size`` at least ``layer_gap_m`` and ``_SPLIT_SEPARATION`` apart (Ashman's D;
-    with ``robust_layers`` on medians, and spreads from median absolute deviations), else
-    None."""
+    with ``robust`` on medians, and spreads from median absolute deviations), else None."""
     if len(vals) < 2 * params.min_region_size:
         return None
     t = _otsu(vals)
     lo, hi = vals[vals <= t], vals[vals > t]
     if len(lo) < params.min_region_size or len(hi) < params.min_region_size:
         return None
-    if params.robust_layers:
+    if robust:
         # medians and median absolute deviations: a region also holds the jamb's and the
         # floor's points round its edges, whose offsets spread between and beyond the layers
         m_lo, m_hi = float(np.median(lo)), float(np.median(hi))

@@ -391,9 +391,13 @@ def test_robust_layers_split_a_shallow_recess_off_a_wide_wall_whose_normals_are_
     leaf = np.unique(labels[3:40, 30:65])
     wall = np.unique(np.concatenate([labels[:, :20].ravel(), labels[:, 75:].ravel()]))
     assert len(leaf) == 1 and len(wall) == 1 and leaf[0] != wall[0]
-    # along the median alone (the default) the wall is cut across instead
-    labels, _ = _split_layers_grid(pts, nrm, np.zeros(pts.shape[:2], int), SegmentParams())
+    # along the median alone (the default within robust_beyond_m) the wall is cut across
+    near = SegmentParams(robust_beyond_m=20.0)
+    labels, _ = _split_layers_grid(pts, nrm, np.zeros(pts.shape[:2], int), near)
     assert len(np.unique(np.concatenate([labels[:, :20].ravel(), labels[:, 75:].ravel()]))) > 1
+    # the wall's median range is 3.7 m: by default it is split on robust layers already
+    labels, _ = _split_layers_grid(pts, nrm, np.zeros(pts.shape[:2], int), SegmentParams())
+    assert len(np.unique(labels[3:40, 30:65])) == 1 != len(np.unique(labels))
 
 
 def test_a_wide_wall_whose_normals_are_off_is_not_cut_in_two_with_robust_layers() -> None:
@@ -404,5 +408,6 @@ def test_a_wide_wall_whose_normals_are_off_is_not_cut_in_two_with_robust_layers(
     params = SegmentParams(robust_layers=True)
     labels, splits = _split_layers_grid(pts, nrm, np.zeros(pts.shape[:2], int), params)
     assert splits == 0 and (labels == 0).all()
-    _, splits = _split_layers_grid(pts, nrm, np.zeros(pts.shape[:2], int), SegmentParams())
-    assert splits == 1  # along the median alone (the default): cut in two
+    near = SegmentParams(robust_beyond_m=20.0)
+    _, splits = _split_layers_grid(pts, nrm, np.zeros(pts.shape[:2], int), near)
+    assert splits == 1  # along the median alone (the default within 3.5 m): cut in two
