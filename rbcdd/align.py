@@ -312,14 +312,12 @@ def _orientation_peaks(diff: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.
     smooth = np.convolve(np.concatenate([hist[-3:], hist, hist[:3]]), np.ones(5) / 5, mode="same")[
         3:-3
     ]
-    peaks = [
-        i
-        for i in range(180)
-        if smooth[i] >= smooth[i - 1]
-        and smooth[i] >= smooth[(i + 1) % 180]
-        and smooth[i] >= _MIN_PEAK_RATIO * smooth.max()
-        and smooth[i] > 0
-    ]
+    peaks = np.flatnonzero(
+        (smooth >= np.roll(smooth, 1))
+        & (smooth >= np.roll(smooth, -1))
+        & (smooth >= _MIN_PEAK_RATIO * smooth.max())
+        & (smooth > 0)
+    )
     return edges[peaks] + 0.5, smooth[peaks]
 
 

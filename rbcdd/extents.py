@@ -606,12 +606,17 @@ def _core_points(pts: np.ndarray, labels: np.ndarray, p: Plane, idx: np.ndarray)
     a casing or a jamb beside a leaf fall within it and would widen its box. A strip's returns
     stand off the plane together, a surface's noise averages out over a neighbourhood.
     """
-    grid = np.zeros(labels.shape)
-    mask = labels == p.id
-    grid.flat[idx] = pts[idx] @ p.normal + p.offset
+    w = labels.shape[1]
+    rows, cols = idx // w, idx % w
+    r0, c0 = int(rows.min()), int(cols.min())
+    shape = (int(rows.max()) - r0 + 1, int(cols.max()) - c0 + 1)
+    grid = np.zeros(shape)
+    mask = np.zeros(shape)
+    grid[rows - r0, cols - c0] = pts[idx] @ p.normal + p.offset
+    mask[rows - r0, cols - c0] = 1.0
     total = ndimage.uniform_filter(grid, size=3, mode="constant")
-    count = ndimage.uniform_filter(mask.astype(np.float64), size=3, mode="constant")
-    mean = total.flat[idx] / np.maximum(count.flat[idx], 1e-9)
+    count = ndimage.uniform_filter(mask, size=3, mode="constant")
+    mean = total[rows - r0, cols - c0] / np.maximum(count[rows - r0, cols - c0], 1e-9)
     core = np.abs(mean) < _CORE_SHARE * p.threshold
     return core if core.sum() >= 3 else np.ones(len(idx), dtype=bool)
 

@@ -459,9 +459,9 @@ def _split_layers_grid(
                         # examined again (offsets of its own) when the offsets at hand already
                         # show a further step in it, or (robust_layers) when it is large: a wall
                         # and the leaf in it can hide behind the step to a ceiling beyond them
-                        if (robust and np.count_nonzero(part) >= _REEXAMINE_POINTS) or _parts(
-                            smooth[part], params, robust
-                        ) is not None:
+                        if (
+                            params.robust_layers and np.count_nonzero(part) >= _REEXAMINE_POINTS
+                        ) or _parts(smooth[part], params, robust) is not None:
                             created.append(next_id)
                         next_id += 1
             out[sl] = block

@@ -124,7 +124,10 @@ def evaluate_candidate(
     behind = wall_behind(door, e, around, params)
     depth = recess(e, support, behind, walls, params)
     across = width(e, support, params)
-    below = face_below(door, e, around, params)
+    first = (parallel(door, support, walls, params), between_walls(e, support, walls, params))
+    # the face below matters only to a plane that rules 1-3 leave standing (and costs time)
+    framed = first[0].passed and first[1].passed and depth.passed
+    below = face_below(door, e, around, params) if framed else None
     if (
         below is not None
         and floor_z is not None
@@ -135,8 +138,7 @@ def evaluate_candidate(
         floor_z = None
     up = height(e, support, around.members, floor_z, params, depth.value, below)
     checks: tuple[Check, ...] = (
-        parallel(door, support, walls, params),
-        between_walls(e, support, walls, params),
+        *first,
         depth,
         across.check,
         up.check,
