@@ -116,6 +116,14 @@ class AlignParams(_Validated):
     max_refine_deg: float = _num(
         8.0, 0.0, 45.0, "deg", "largest correction the refinement may apply"
     )
+    prior_search_deg: float = _num(
+        40.0,
+        0.0,
+        89.0,
+        "deg",
+        "walls this near a given heading but past max_refine_deg overrule it (it is a prior)",
+        1.0,
+    )
 
 
 @dataclass(frozen=True)
@@ -183,6 +191,15 @@ class SegmentParams(_Validated):
         False,
         "split layers along the dominant layer's plane, on robust spreads (finds leaves 3-5 cm "
         "deep in wide walls; about 5 ms slower)",
+    )
+    robust_beyond_m: float = _num(
+        3.5,
+        0.0,
+        20.0,
+        "m",
+        "regions further away (median range) split on robust layers whatever robust_layers "
+        "says: there the depth steps are as deep as a frame",
+        0.1,
     )
     layer_gap_m: float = _num(
         0.02, 0.0, 0.5, "m", "least offset between layers that are split", 0.005

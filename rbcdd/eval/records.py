@@ -88,6 +88,7 @@ class EvalRecord:
     reason : the pipeline's one-sentence reason.
     n_planes : planes the pipeline found.
     heading_deg, heading_source : the heading used and where it came from.
+    heading_choice : what the alignment decided about it ("given", "refined", "estimated").
     timings_ms : ``load`` (read or simulate) and each pipeline stage, plus ``total``.
     error : why the scan failed (it could not be loaded, or a stage failed), else None.
     """
@@ -108,6 +109,7 @@ class EvalRecord:
     n_planes: int | None = None
     heading_deg: float | None = None
     heading_source: str | None = None
+    heading_choice: str | None = None
     timings_ms: dict[str, float] = field(default_factory=dict)
     error: str | None = None
 
@@ -150,6 +152,12 @@ class EvalRecord:
             "door_width_m": round_or_none(t.door_width_m) if t else None,
             "door_height_m": round_or_none(t.door_height_m) if t else None,
             "leaf_seen_width_m": round_or_none(t.leaf_seen_m) if t else None,
+            "leaf_seen_height_m": round_or_none(t.leaf_seen_height_m) if t else None,
+            "sensor_height_m": round_or_none(t.sensor_height_m) if t else None,
+            "heading_error_deg": round_or_none(t.heading_error_deg) if t else None,
+            "niche_width_m": round_or_none(t.niche_width_m) if t else None,
+            "niche_height_m": round_or_none(t.niche_height_m) if t else None,
+            "niche_shelves": t.niche_shelves if t else None,
             "predicted_center_sensor": _vec(self.predicted_center_sensor),
             "predicted_width_m": round_or_none(self.predicted_width_m),
             "predicted_height_m": round_or_none(self.predicted_height_m),
@@ -161,6 +169,7 @@ class EvalRecord:
             "n_planes": self.n_planes,
             "heading_deg": round_or_none(self.heading_deg),
             "heading_source": self.heading_source,
+            "heading_choice": self.heading_choice,
             "timings_ms": {k: round(v, 3) for k, v in self.timings_ms.items()},
             "error": self.error,
         }
@@ -191,6 +200,12 @@ class EvalRecord:
                 distance_m=_number(d, "distance_m"),
                 angle_deg=_number(d, "angle_deg"),
                 leaf_seen_m=_number(d, "leaf_seen_width_m"),
+                leaf_seen_height_m=_number(d, "leaf_seen_height_m"),
+                sensor_height_m=_number(d, "sensor_height_m"),
+                heading_error_deg=_number(d, "heading_error_deg"),
+                niche_width_m=_number(d, "niche_width_m"),
+                niche_height_m=_number(d, "niche_height_m"),
+                niche_shelves=_count(d, "niche_shelves"),
             )
         dec = d.get("decided_by")
         if dec is not None and not isinstance(dec, Mapping):
@@ -223,6 +238,7 @@ class EvalRecord:
             n_planes=None if d.get("n_planes") is None else int(_number(d, "n_planes") or 0),
             heading_deg=_number(d, "heading_deg"),
             heading_source=_text(d, "heading_source"),
+            heading_choice=_text(d, "heading_choice"),
             timings_ms={str(k): float(v) for k, v in timings.items()},
             error=_text(d, "error"),
         )
@@ -249,6 +265,13 @@ def _number(d: Mapping[str, Any], key: str) -> float | None:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise ValueError(f"{key} must be a finite number; got {str(v)[:40]!r}")
     return float(v)
+
+
+def _count(d: Mapping[str, Any], key: str) -> int | None:
+    v = d.get(key)
+    if v is not None and (isinstance(v, bool) or not isinstance(v, int)):
+        raise ValueError(f"{key} must be a whole number; got {str(v)[:40]!r}")
+    return v
 
 
 def _vector(d: Mapping[str, Any], key: str) -> list[float] | None:
@@ -369,6 +392,7 @@ def record_from_result(
         n_planes=len(result.planes.planes),
         heading_deg=float(result.align.heading_deg),
         heading_source=result.align.heading_source,
+        heading_choice=getattr(result.align, "heading_choice", None),
         timings_ms=timings,
     )
 
