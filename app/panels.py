@@ -433,7 +433,8 @@ def scan_markdown(result: PipelineResult, label: str) -> str:
         f"**{md_text(label)}**: {shape} points ({'organized' if s.organized else 'unorganized'}), "
         f"{s.source_frame} frame, {'RGB' if s.rgb is not None else 'no colour'}",
         "",
-        f"heading: {result.align.heading_deg:.1f}° ({result.align.heading_source})",
+        f"heading: {result.align.heading_deg:.1f}° ({result.align.heading_source}, "
+        f"{result.align.heading_choice}): {md_text(result.align.heading_reason)}",
     ]
     truth = s.sidecar.get("label")
     if truth is not None:

@@ -55,6 +55,9 @@ VERDICT_NAMES = {
 VERDICT_COLOURS = {NOT_RUN: "#d0d0d0", NO_DOOR: "#6b8fb3", CLOSED: "#2f9e44", FAILED: "#e03131"}
 STRIP_REFRESH_S = 0.5
 """How often the strip is redrawn while its pass runs, seconds."""
+
+STRIP_ASPECT = 0.3
+"""The verdict strip's height over its width in the panel (a strip, not a square)."""
 MAX_RATE_HZ = 30.0
 LOG_UPLOAD_SUFFIXES = (".bag", ".mcap")
 """Robot logs a browser can upload (single files: a ROS1 bag, an MCAP)."""
@@ -339,8 +342,9 @@ class TimelineTab:
             self.info_md = gui.add_markdown(
                 "_Open a robot log (a ROS bag or depth images) to step through its frames._"
             )
+            # viser's client draws a plot ``aspect`` times as high as it is wide
             self.strip = gui.add_plotly(
-                strip_figure(np.zeros(1, np.int8), None), aspect=6.0, visible=False
+                strip_figure(np.zeros(1, np.int8), None), aspect=STRIP_ASPECT, visible=False
             )
             self.progress_md = gui.add_markdown("")
             self.slider = gui.add_slider("frame", 0, 1, 1, 0, disabled=True)
@@ -594,7 +598,7 @@ class TimelineTab:
         colours = np.broadcast_to(colours, seg.shape).astype(np.uint8)
         if self._trajectory is None:
             self._trajectory = self.server.scene.add_line_segments(
-                "/timeline/trajectory", seg, colours, thickness=3.0
+                "/timeline/trajectory", seg, colours, thickness=0.03
             )
             self._pose = self.server.scene.add_frame(
                 "/timeline/pose", axes_length=0.3, axes_radius=0.015

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import statistics
 import subprocess
 import sys
@@ -105,17 +104,25 @@ def one_core(bag: Path) -> dict[str, float]:
     }
 
 
+RATE_SKIP = 10
+"""Frames whose results are not counted in :func:`rate`: the workers' start-up (spawning,
+importing, loading the compiled kernels) is paid once per log, not per frame."""
+
+
 def rate(bag: Path, workers: int) -> float:
-    """Frames per second of the detector over the bag, decoding included."""
+    """Frames per second of the detector over the bag, decoding included, in the steady
+    state: from the ``RATE_SKIP``-th result to the last."""
     from rbcdd.io.logs import FrameQuery, open_log
     from rbcdd.params import Params
     from rbcdd.stream import detect_frames
 
     log = open_log(bag)
-    list(detect_frames(log.frames(FrameQuery(end_s=0.2)), Params(), str(bag), workers))  # warm
-    t0 = time.perf_counter()
-    n = sum(1 for r in detect_frames(log.frames(FrameQuery()), Params(), str(bag), workers))
-    return n / (time.perf_counter() - t0)
+    stamps = [
+        time.perf_counter()
+        for _ in detect_frames(log.frames(FrameQuery()), Params(), str(bag), workers)
+    ]
+    assert len(stamps) > RATE_SKIP + 1, "too few frames to time"
+    return (len(stamps) - 1 - RATE_SKIP) / (stamps[-1] - stamps[RATE_SKIP])
 
 
 def fusion(bag: Path) -> tuple[float, int]:
@@ -149,14 +156,20 @@ def fusion(bag: Path) -> tuple[float, int]:
 def peak_memory_mb(bag: Path) -> tuple[float, float]:
     """Largest resident set (MB) of ``rbcdd detect --json BAG`` streaming the whole bag, and
     its wall time (s)."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    # this process's RUSAGE_CHILDREN also holds the worker pools it ran before: a wrapper
+    # process whose only child is the detector reports that child's peak alone
+    wrapper = (
+        "import resource, subprocess, sys; "
+        "subprocess.run(sys.argv[1:], check=True, stdout=subprocess.DEVNULL); "
+        "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)"
+    )
     t0 = time.perf_counter()
     cmd = [sys.executable, "-m", "rbcdd.cli", "detect", "--json", str(bag)]
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
+    out = subprocess.run(
+        [sys.executable, "-c", wrapper, *cmd], check=True, capture_output=True, text=True, cwd=ROOT
+    )
     wall = time.perf_counter() - t0
-    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    assert peak > before, "the child's peak did not register"
-    return peak / 1024.0, wall
+    return int(out.stdout.split()[-1]) / 1024.0, wall
 
 
 def app_steps(bag: Path, steps: int) -> tuple[list[float], list[float]]:
@@ -214,7 +227,7 @@ def app_steps(bag: Path, steps: int) -> tuple[list[float], list[float]]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=60, help="frames of the drive (60)")
+    parser.add_argument("--frames", type=int, default=120, help="frames of the drive (120)")
     parser.add_argument("--big-gb", type=float, default=3.0, help="size of the big bag (3)")
     parser.add_argument("--steps", type=int, default=10, help="slider steps in the app (10)")
     parser.add_argument("--no-browser", action="store_true", help="skip the debugger's part")
@@ -255,7 +268,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"| decode + detection, one core | **{per['both']:.1f} ms** | ≤ 33 ms |")
     print(f"| `rbcdd detect BAG`, 1 worker | {one:.1f} frames/s | |")
     print(f"| `rbcdd detect BAG --workers 2` | {two:.1f} frames/s ({two / one:.2f}×) | ≥ 1.7× |")
-    print(f"| door-track fusion per frame ({tracks} tracks) | {fuse_ms:.2f} ms | < 1 ms |")
+    plural = "" if tracks == 1 else "s"
+    print(f"| door-track fusion per frame ({tracks} track{plural}) | {fuse_ms:.2f} ms | < 1 ms |")
     print(
         f"| peak memory streaming a {big_gb:.2f} GB bag ({n_big} frames, {wall:.0f} s) "
         f"| {peak:.0f} MB | < 1024 MB |"

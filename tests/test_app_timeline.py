@@ -75,6 +75,11 @@ def test_the_log_opens_on_its_first_frame_with_its_trajectory(app: AppHandle) ->
     shown = app.app.shown
     assert shown is not None and shown.request.source.label.endswith("#0")
     assert tl._trajectory is not None and tl._trajectory.visible
+    # a line a few centimetres wide (viser's thickness is in metres): a wider ribbon through
+    # the camera's position fills the browser's screen and stalls its software renderer
+    assert tl._trajectory.thickness <= 0.05
+    # the verdict strip is wider than tall (viser draws a plot `aspect` times its width high)
+    assert tl.strip.visible and tl.strip.aspect < 1
     assert "past_a_door.bag #0" not in app.app.scan_pick.options, "frames stay off the scan list"
 
 

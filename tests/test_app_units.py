@@ -357,6 +357,10 @@ def test_verdict_markdown_has_a_rule_table_per_candidate(office_result: Pipeline
     timings = panels.timings_markdown(office_result)
     for stage in ("align", "normals", "segment", "planes", "extents", "rules"):
         assert f"| {stage} |" in timings
+    # the scan panel says how the heading was chosen, and why
+    a = office_result.align
+    scan = panels.scan_markdown(office_result, "office1.pcd")
+    assert f"({a.heading_source}, {a.heading_choice}): {md_text(a.heading_reason)}" in scan
 
 
 def test_plane_details_name_every_fact(office_result: PipelineResult) -> None:

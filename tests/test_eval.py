@@ -773,6 +773,13 @@ def test_the_report_header_says_what_was_evaluated() -> None:
     assert ev.describe_source({"kind": "files", "paths": ["a", "b"], "limit": None}) == (
         "files in a, b"
     )
+    # a normal draw of the heading error, or no heading at all, replaces the uniform one
+    sd = {**source, "field": {"heading_error_sd_deg": 8.0}}
+    assert ev.describe_source(sd) == (
+        "protocol seed 0, closed,wall, 352 per negative state, kinect noise, heading error s.d. 8°"
+    )
+    none = {**source, "field": {"report_heading": False}}
+    assert ev.describe_source(none).endswith("kinect noise, no heading given")
 
 
 def test_field_tables_count_by_band_height_error_and_leaf_in_view() -> None:

@@ -21,6 +21,7 @@ from rbcdd.normals import NormalsResult
 from rbcdd.params import RuleParams
 from rbcdd.planes import Plane, PlanesResult
 from rbcdd.rules import (
+    FaceBelow,
     SideSupport,
     Support,
     Surroundings,
@@ -379,6 +380,25 @@ def test_a_bottom_edge_hidden_by_the_wall_face_is_a_sill_and_must_meet_the_floor
     # hidden by something else than the wall face, or with no depth to compare: not a sill
     assert on_floor(sill, 0.0, 0.3, P).detail == "bottom edge not seen"
     assert on_floor(sill, 0.0, None, P).detail == "bottom edge not seen"
+
+
+def test_a_cut_bottom_edge_with_the_wall_face_below_it_is_measured_against_the_floor() -> None:
+    # a niche seen with its foot cut (the image border here) and the wall face running on
+    # below it: the opening ends where the face starts, whatever cut the edge
+    niche = _box(center=(2.0, 0.0, 1.5), **_clipped("bottom", "border"))  # foot at z = 0.5
+    face = FaceBelow(run_m=0.5, recess_m=0.25)
+    assert on_floor(niche, 0.0, 0.25, P).detail == "bottom edge not seen"  # without the face
+    k = on_floor(niche, 0.0, 0.25, P, face)
+    hidden = geometry._hidden_strip(niche, 1, -1, 0.25)  # seen from below: the face's strip
+    assert 0 < hidden < 0.25
+    assert not k.passed and k.value == pytest.approx(0.5 - hidden)
+    assert k.detail.startswith("bottom edge not seen, but the wall face runs on 0.50 m below it")
+    # a door's foot on the floor, the edge cut but the face below it (a threshold) allowed for
+    door = _box(center=(2.0, 0.0, 1.05), **_clipped("bottom", "border"))  # foot at z = 0.05
+    assert on_floor(door, 0.0, 0.25, P, face).passed
+    # seen from above its foot (the sensor at z = 0), the face's edge hides nothing below it
+    low = _box(**_clipped("bottom", "border"))  # foot at z = -1
+    assert on_floor(low, -1.5, 0.25, P, face).value == pytest.approx(0.5)
 
 
 # the wall-support search --------------------------------------------------------------------

@@ -117,10 +117,14 @@ def describe_source(source: Mapping[str, Any]) -> str:
         err = source.get("heading_error_deg") or 0
         per = source.get("per_negative")
         each = f", {per} per negative state" if per else ""
-        extra = "".join(f", {text}" for text in _field_words(source))
+        words = _field_words(source)
+        field = source.get("field") or {}
+        if not field.get("heading_error_sd_deg") and field.get("report_heading") is not False:
+            words.insert(0, f"heading error ±{err:g}°")  # the uniform draw, when it is the one
+        extra = "".join(f", {text}" for text in words)
         return (
             f"protocol seed {source.get('seed')}, {','.join(source.get('states') or [])}"
-            f"{each}, {source.get('noise')} noise, heading error ±{err:g}°{extra}{limit}"
+            f"{each}, {source.get('noise')} noise{extra}{limit}"
         )
     if kind == "files":
         return f"files in {', '.join(map(str, source.get('paths') or []))}{limit}"

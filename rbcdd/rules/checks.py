@@ -368,8 +368,10 @@ def on_floor(
     that way. With the floor in view the gap is measured to it; without, the wall face seen
     running on directly below (``below``, :func:`~rbcdd.rules.support.face_below`) bounds it
     from below, as the floor under that face can be no higher; so it does for a bottom edge
-    that was seen. An edge hidden
-    otherwise, or no floor and no face below, asks nothing (no value).
+    that was seen. With the floor in view, a bottom edge cut otherwise (the image border,
+    missing returns, a shallower occluder) but with that face below it is measured to the
+    floor less the strip the face's edge can hide: the opening ends where the face starts.
+    An edge cut with no face below it, or no floor and no face below, asks nothing (no value).
     """
     bottom = _foot_z(e)
     floor_z, floor_above = _floor_at_foot(e, floor_z, params)
@@ -406,6 +408,23 @@ def on_floor(
             f"the wall face runs on {below.run_m:.2f} m below the bottom edge, so it stands at "
             f"least {gap:+.2f} m above the floor (not in view) once the {hidden:.2f} m the "
             f"face's edge can hide is allowed for (±{params.max_floor_gap_m:g} m allowed)",
+        )
+    if floor_z is not None and below is not None and e.clipped.get("bottom"):
+        # the wall face runs on directly below the cut edge: whatever cut it, the opening in
+        # that face ends where the face starts, so the edge can hide only the face's strip
+        hidden = _hidden_strip(e, 1, -1, below.recess_m, outward_only=True)
+        gap = bottom - floor_z - hidden
+        return Check(
+            4,
+            "on_floor",
+            gap,
+            params.max_floor_gap_m,
+            gap <= params.max_floor_gap_m,
+            params.max_floor_gap_m - gap,
+            "m",
+            f"bottom edge not seen, but the wall face runs on {below.run_m:.2f} m below it: "
+            f"{gap:+.2f} m above the floor once the {hidden:.2f} m the face's edge can hide "
+            "is allowed for",
         )
     if e.clipped.get("bottom") or floor_z is None:
         why = "bottom edge not seen" if e.clipped.get("bottom") else "no floor in view"
