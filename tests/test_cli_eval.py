@@ -412,7 +412,8 @@ def test_ctrl_c_during_eval_keeps_what_finished(tmp_path: Path) -> None:
     )
     assert proc.stderr is not None
     for line in proc.stderr:  # the progress lines come every 5% when stderr is not a terminal
-        if line.startswith("eval: ") and not line.startswith("eval: 0/"):
+        # well under way (10%): the workers are up and every kernel is loaded
+        if line.startswith("eval: ") and int(line.split()[1].split("/")[0]) >= 40:
             break
     time.sleep(0.5)
     proc.send_signal(signal.SIGINT)

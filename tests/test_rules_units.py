@@ -399,6 +399,10 @@ def test_a_cut_bottom_edge_with_the_wall_face_below_it_is_measured_against_the_f
     # seen from above its foot (the sensor at z = 0), the face's edge hides nothing below it
     low = _box(**_clipped("bottom", "border"))  # foot at z = -1
     assert on_floor(low, -1.5, 0.25, P, face).value == pytest.approx(0.5)
+    # a face at another depth than the wall beside the plane (a cabinet front before a door's
+    # foot) bounds nothing: the edge may run on behind it
+    cabinet = FaceBelow(run_m=0.8, recess_m=0.45)
+    assert on_floor(niche, 0.0, 0.25, P, cabinet).detail == "bottom edge not seen"
 
 
 # the wall-support search --------------------------------------------------------------------

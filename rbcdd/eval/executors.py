@@ -15,6 +15,7 @@ from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 from rbcdd.errors import ParamError, RbcddError
+from rbcdd.parallel import BLAS_THREAD_VARS, ignore_sigint
 from rbcdd.params import Params
 
 if TYPE_CHECKING:
@@ -107,13 +108,6 @@ def _run_chunk(
     return [(t.task_id, run_task(t, params_list)) for t in chunk]
 
 
-_BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-
-
-def _ignore_sigint() -> None:
-    """Process-pool initializer: the parent handles Ctrl-C and cancels what is queued."""
-
-
 def _chunks(
     tasks: Sequence[EvalTask], n_slots: int, chunk_size: int | None
 ) -> list[list[EvalTask]]:
@@ -199,9 +193,9 @@ def _run_processes(
     n = min(workers, len(tasks))
     # one BLAS thread per worker: the workers already fill the cores, and OpenBLAS threads
     # spinning against each other make small matrix products tens of times slower
-    saved = {k: os.environ.get(k) for k in _BLAS_THREAD_VARS}
-    os.environ.update(dict.fromkeys(_BLAS_THREAD_VARS, "1"))  # inherited by the workers
-    ex = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_ignore_sigint)
+    saved = {k: os.environ.get(k) for k in BLAS_THREAD_VARS}
+    os.environ.update(dict.fromkeys(BLAS_THREAD_VARS, "1"))  # inherited by the workers
+    ex = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=ignore_sigint)
     try:
         futures = [ex.submit(_run_chunk, c, params_t) for c in _chunks(tasks, n, chunk_size)]
         for fut in as_completed(futures):

@@ -369,8 +369,9 @@ def on_floor(
     running on directly below (``below``, :func:`~rbcdd.rules.support.face_below`) bounds it
     from below, as the floor under that face can be no higher; so it does for a bottom edge
     that was seen. With the floor in view, a bottom edge cut otherwise (the image border,
-    missing returns, a shallower occluder) but with that face below it is measured to the
-    floor less the strip the face's edge can hide: the opening ends where the face starts.
+    missing returns, a shallower occluder) but with that face below it, at the depth of the
+    wall beside the plane (``recess_m``), is measured to the floor less the strip the face's
+    edge can hide: the opening ends where the face starts.
     An edge cut with no face below it, or no floor and no face below, asks nothing (no value).
     """
     bottom = _foot_z(e)
@@ -409,9 +410,16 @@ def on_floor(
             f"least {gap:+.2f} m above the floor (not in view) once the {hidden:.2f} m the "
             f"face's edge can hide is allowed for (±{params.max_floor_gap_m:g} m allowed)",
         )
-    if floor_z is not None and below is not None and e.clipped.get("bottom"):
-        # the wall face runs on directly below the cut edge: whatever cut it, the opening in
-        # that face ends where the face starts, so the edge can hide only the face's strip
+    if (
+        floor_z is not None
+        and below is not None
+        and e.clipped.get("bottom")
+        and recess_m is not None
+        and abs(below.recess_m - recess_m) <= _face_tol(recess_m)
+    ):
+        # the wall face the sides stand in runs on directly below the cut edge: whatever cut
+        # it, the opening in that face ends where the face starts, so the edge can hide only
+        # the face's strip (a face at another depth, a cabinet front, may hide a door's foot)
         hidden = _hidden_strip(e, 1, -1, below.recess_m, outward_only=True)
         gap = bottom - floor_z - hidden
         return Check(
