@@ -409,6 +409,9 @@ def test_ctrl_c_during_eval_keeps_what_finished(tmp_path: Path) -> None:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        # a shell that starts the tests in the background hands them SIGINT ignored, and
+        # Python keeps it so: the command gets it as a terminal would give it
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     assert proc.stderr is not None
     for line in proc.stderr:  # the progress lines come every 5% when stderr is not a terminal

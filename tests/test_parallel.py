@@ -14,6 +14,7 @@ def _worker_state() -> tuple[int, dict[str, str | None]]:
 
 def test_workers_leave_ctrl_c_to_the_parent_and_run_one_blas_thread() -> None:
     before = {k: os.environ.get(k) for k in BLAS_THREAD_VARS}
+    handler_before = signal.getsignal(signal.SIGINT)
     with process_pool(1) as pool:
         handler, env = pool.submit(_worker_state).result(timeout=120)
     # a Ctrl-C at a terminal reaches the whole process group: the workers ignore it, and the
@@ -21,4 +22,4 @@ def test_workers_leave_ctrl_c_to_the_parent_and_run_one_blas_thread() -> None:
     assert handler == int(signal.SIG_IGN)
     assert env == dict.fromkeys(BLAS_THREAD_VARS, "1")
     assert {k: os.environ.get(k) for k in BLAS_THREAD_VARS} == before, "the parent's is restored"
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) == handler_before, "the parent's is left alone"
