@@ -352,6 +352,13 @@ def fill(e: Extent, params: RuleParams) -> Check:
     )
 
 
+def _floor_gap(gap: float, params: RuleParams, detail: str) -> Check:
+    """on_floor's check of a measured ``gap`` (m, + above the floor) against
+    ``max_floor_gap_m``."""
+    m = params.max_floor_gap_m
+    return Check(4, "on_floor", gap, m, gap <= m, m - gap, "m", detail)
+
+
 def on_floor(
     e: Extent,
     floor_z: float | None,
@@ -380,14 +387,9 @@ def on_floor(
     if sill is not None and floor_z is not None:
         hidden = _hidden_strip(e, 1, -1, sill, outward_only=True)
         gap = bottom - floor_z - hidden
-        return Check(
-            4,
-            "on_floor",
+        return _floor_gap(
             gap,
-            params.max_floor_gap_m,
-            gap <= params.max_floor_gap_m,
-            params.max_floor_gap_m - gap,
-            "m",
+            params,
             f"bottom edge hidden by the wall face (a sill): {gap:+.2f} m above the floor "
             f"once the {hidden:.2f} m such an edge can hide is allowed for",
         )
@@ -398,14 +400,9 @@ def on_floor(
             _hidden_strip(e, 1, -1, depth, outward_only=True) if e.clipped.get("bottom") else 0.0
         )
         gap = below.run_m - hidden
-        return Check(
-            4,
-            "on_floor",
+        return _floor_gap(
             gap,
-            params.max_floor_gap_m,
-            gap <= params.max_floor_gap_m,
-            params.max_floor_gap_m - gap,
-            "m",
+            params,
             f"the wall face runs on {below.run_m:.2f} m below the bottom edge, so it stands at "
             f"least {gap:+.2f} m above the floor (not in view) once the {hidden:.2f} m the "
             f"face's edge can hide is allowed for (±{params.max_floor_gap_m:g} m allowed)",
@@ -422,14 +419,9 @@ def on_floor(
         # the face's strip (a face at another depth, a cabinet front, may hide a door's foot)
         hidden = _hidden_strip(e, 1, -1, below.recess_m, outward_only=True)
         gap = bottom - floor_z - hidden
-        return Check(
-            4,
-            "on_floor",
+        return _floor_gap(
             gap,
-            params.max_floor_gap_m,
-            gap <= params.max_floor_gap_m,
-            params.max_floor_gap_m - gap,
-            "m",
+            params,
             f"bottom edge not seen, but the wall face runs on {below.run_m:.2f} m below it: "
             f"{gap:+.2f} m above the floor once the {hidden:.2f} m the face's edge can hide "
             "is allowed for",
