@@ -9,7 +9,7 @@ records a simulated drive (``rbcdd.synth.record``) as a ROS1 bag of organized 64
   read and decode a frame from the bag (``rbcdd.io.bag``), to run the detector on it, and both;
   medians over the frames;
 - **frames per second** of ``rbcdd detect BAG`` (:func:`rbcdd.stream.detect_frames`) with one
-  and with two workers, decoding included;
+  and with two workers, decoding included (done by the workers, as the command does);
 - **the fusion** of ``rbcdd doors`` (:mod:`rbcdd.doormap`): per frame, building its view and
   moving its doors into the fixed frame and associating them, and the end's count of the
   frames in view, divided over the frames;
@@ -119,7 +119,7 @@ def rate(bag: Path, workers: int) -> float:
     log = open_log(bag)
     stamps = [
         time.perf_counter()
-        for _ in detect_frames(log.frames(FrameQuery()), Params(), str(bag), workers)
+        for _ in detect_frames(log.frames(FrameQuery(), decode=False), Params(), str(bag), workers)
     ]
     assert len(stamps) > RATE_SKIP + 1, "too few frames to time"
     return (len(stamps) - 1 - RATE_SKIP) / (stamps[-1] - stamps[RATE_SKIP])

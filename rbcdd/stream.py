@@ -2,9 +2,11 @@
 
 :func:`detect_frames` takes the frames a log yields (:class:`rbcdd.io.logs.LogFrame`) and gives
 back, in the same order, each with its ``rbcdd detect --json`` object (and the log's keys:
-``frame``, ``stamp_ns``, ``topic``) or its error. With several workers the frames are decoded
-here while the workers run the pipeline; at most ``2 x workers`` frames are in flight, so the
-memory stays that of a few frames whatever the log's length.
+``frame``, ``stamp_ns``, ``topic``) or its error. Frames read with ``decode=False`` are decoded
+where they are detected: with several workers the messages are read here and each worker
+decodes and detects its frames, so the reading process is not what limits the rate. At most
+``2 x workers`` frames are in flight, so the memory stays that of a few frames whatever the
+log's length.
 """
 
 from __future__ import annotations
@@ -38,9 +40,11 @@ class FrameResult:
 def frame_report(
     frame: LogFrame, params: Params, file: str
 ) -> tuple[dict[str, Any] | None, str | None]:
-    """The ``--json`` object of one decoded frame, or its error."""
+    """The ``--json`` object of one frame (decoded here when its decoding is pending), or its
+    error."""
     from rbcdd.pipeline import detect, to_json
 
+    frame = frame.decoded()
     if frame.scan is None:
         return None, frame.error or "no scan"
     try:
@@ -53,10 +57,10 @@ def frame_report(
 
 
 def _light(frame: LogFrame) -> LogFrame:
-    """The frame without its points (what travels back and is kept)."""
+    """The frame without its points or message (what is kept)."""
     from dataclasses import replace
 
-    return replace(frame, scan=None)
+    return replace(frame, scan=None, pending=None)
 
 
 def detect_frames(
@@ -66,7 +70,8 @@ def detect_frames(
 
     Parameters
     ----------
-    frames : what :meth:`rbcdd.io.logs.RobotLog.frames` yields.
+    frames : what :meth:`rbcdd.io.logs.RobotLog.frames` yields (``decode=False`` leaves the
+        decoding to the workers).
     params : the pipeline's parameters.
     file : what the reports' ``file`` key says (the log's path).
     workers : 1 runs here; more runs the pipeline in that many local processes.

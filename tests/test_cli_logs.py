@@ -36,14 +36,15 @@ def test_detect_on_a_bag_gives_one_line_per_frame_in_order(bag: Path) -> None:
     assert stamps == sorted(stamps) and len(set(stamps)) == 5
 
 
-def test_two_workers_give_the_same_lines(bag: Path) -> None:
-    def strip(r: dict[str, object]) -> dict[str, object]:
-        return {k: v for k, v in r.items() if k != "timings_ms"}
+def _without_timings(r: dict[str, object]) -> dict[str, object]:
+    return {k: v for k, v in r.items() if k != "timings_ms"}
 
+
+def test_two_workers_give_the_same_lines(bag: Path) -> None:
     _, one, _ = run(["detect", "--json", str(bag), "--every", "2"])
     code, two, err = run(["detect", "--json", str(bag), "--every", "2", "--workers", "2"])
     assert code == 0, err
-    assert [strip(r) for r in _lines(two)] == [strip(r) for r in _lines(one)]
+    assert [_without_timings(r) for r in _lines(two)] == [_without_timings(r) for r in _lines(one)]
     assert [r["frame"] for r in _lines(two)] == [0, 2, 4]
 
 
@@ -124,6 +125,20 @@ def test_a_folder_of_depth_pngs_needs_its_intrinsics(tmp_path: Path) -> None:
     assert code == 0, err
     reports = _lines(out)
     assert [r["frame"] for r in reports] == [0, 1, 2] and reports[0]["topic"] == "depth"
+
+
+def test_a_depth_image_that_will_not_decode_in_a_worker_has_its_error_and_the_rest_go_on(
+    tmp_path: Path,
+) -> None:
+    folder = _depth_folder(tmp_path / "pngs")
+    (folder / "0001.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"cut short")
+    args = ["detect", "--json", str(folder), "--intrinsics", "70,70,39.5,29.5"]
+    code, one, err_one = run(args)
+    code_two, two, err_two = run([*args, "--workers", "2"])
+    assert code == code_two != 0
+    assert [r["frame"] for r in _lines(two)] == [0, 2]
+    assert [_without_timings(r) for r in _lines(two)] == [_without_timings(r) for r in _lines(one)]
+    assert "frame 1 of depth: 0001.png:" in err_two and err_two == err_one
 
 
 def test_a_tum_folder_is_recognised_with_its_colour(tmp_path: Path) -> None:

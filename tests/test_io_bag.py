@@ -108,6 +108,50 @@ def test_random_access_gives_the_streamed_frames(
     log.close()
 
 
+@pytest.mark.parametrize("kind", KINDS)
+def test_frames_left_pending_decode_in_another_process_to_the_same_scans(
+    bags: dict[tuple[str, str], tuple[Path, object]], kind: tuple[str, str]
+) -> None:
+    import pickle
+
+    path, _ = bags[kind]
+    log = open_log(path)
+    query = FrameQuery(heading_frame="map")
+    eager = list(log.frames(query))
+    lazy = list(log.frames(query, decode=False))
+    assert [f.index for f in lazy] == [f.index for f in eager]
+    for want, pending in zip(eager, lazy, strict=True):
+        assert pending.scan is None and pending.pending is not None
+        assert pending.notes == want.notes  # the heading is found where the log is read
+        # what a worker gets: the pickled frame, with the message's data and no rosbags class
+        got = pickle.loads(pickle.dumps(pending)).decoded()
+        assert got.pending is None and got.error is None and got.scan is not None
+        assert want.scan is not None
+        np.testing.assert_array_equal(got.scan.points, want.scan.points)
+        assert got.scan.heading_deg == want.scan.heading_deg
+        assert got.scan.source_frame == want.scan.source_frame
+        assert got.scan.sidecar == want.scan.sidecar
+        assert got.decoded() is got
+
+
+def test_a_pending_frame_that_will_not_decode_has_its_error(
+    bags: dict[tuple[str, str], tuple[Path, object]], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import rbcdd.io.ros_messages as rm
+
+    path, _ = bags[("ros1", "points")]
+    frame = next(iter(open_log(path).frames(FrameQuery(), decode=False)))
+
+    def broken(msg: object) -> object:
+        raise rm.ScanError("PointCloud2 data is shorter than height x row_step")
+
+    monkeypatch.setattr(rm, "pointcloud2_points", broken)
+    got = frame.decoded()
+    assert got.scan is None and got.pending is None
+    assert got.error == "PointCloud2 data is shorter than height x row_step"
+    assert (got.index, got.stamp_ns, got.topic) == (frame.index, frame.stamp_ns, frame.topic)
+
+
 def test_a_bag_with_two_depth_topics_asks_for_one(tmp_path: Path) -> None:
     path = hand_bag(tmp_path / "two", {"/front/points": "points", "/rear/points": "points"})
     log = open_log(path)

@@ -94,7 +94,9 @@ def run_log(path: Path, args: argparse.Namespace, params: Params) -> bool:
         query = FrameQuery(**{**query.__dict__, "topic": topic})
         total = log.frame_count(topic)
         progress = ProgressBar("frames", unit="frames") if sys.stderr.isatty() else None
-        results = detect_frames(log.frames(query), params, str(path), args.workers)
+        # the frames are decoded where they are detected: in the workers when there are several
+        frames = log.frames(query, decode=False)
+        results = detect_frames(frames, params, str(path), args.workers)
         for done, r in enumerate(results, start=1):
             if progress is not None:
                 progress(min(done * query.every, total), total)

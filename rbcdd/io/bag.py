@@ -21,6 +21,7 @@ odometry's own transform), read in a first pass over those topics alone.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 from collections.abc import Iterator
@@ -39,6 +40,7 @@ from rbcdd.io.logs import (
     is_optical,
     wall_heading_deg,
 )
+from rbcdd.scan import Scan
 
 POINTS = "sensor_msgs/msg/PointCloud2"
 IMAGE = "sensor_msgs/msg/Image"
@@ -207,8 +209,9 @@ class BagLog:
 
     # ------------------------------------------------------------------------------ frames
 
-    def frames(self, query: FrameQuery) -> Iterator[LogFrame]:
-        """The depth frames of ``query.topic`` (or the only depth topic), in order."""
+    def frames(self, query: FrameQuery, decode: bool = True) -> Iterator[LogFrame]:
+        """The depth frames of ``query.topic`` (or the only depth topic), in order; with
+        ``decode=False`` their points are left to :meth:`LogFrame.decoded`."""
         topic = self.depth_topic(query.topic)
         msgtype = self._msgtype(topic)
         tf = self.transforms() if query.heading_frame else None
@@ -236,7 +239,7 @@ class BagLog:
                 if name == info_topic:
                     decoder.camera_info(msg)
                     continue
-                frame = decoder.frame(msg, index)
+                frame = decoder.frame(msg, index, decode)
                 index += 1
                 if frame is not None:
                     yield frame
@@ -385,7 +388,7 @@ class _FrameDecoder:
         if len(self.intrinsics) > 64:  # only the last few are ever paired
             self.intrinsics.pop(next(iter(self.intrinsics)))
 
-    def frame(self, msg: Any, index: int) -> LogFrame | None:
+    def frame(self, msg: Any, index: int, decode: bool = True) -> LogFrame | None:
         """The frame of ``msg`` when the query wants it, else None."""
         from rbcdd.io.ros_messages import stamp_ns
 
@@ -394,54 +397,43 @@ class _FrameDecoder:
             self.first_ns = stamp
         if not self.query.wanted(index, (stamp - self.first_ns) * 1e-9):
             return None
-        return self.decode(msg, index)
+        return self.decode(msg, index, decode)
 
-    def decode(self, msg: Any, index: int) -> LogFrame:
-        """``msg`` as the frame at ``index``, or the error that stops it."""
+    def decode(self, msg: Any, index: int, decode: bool = True) -> LogFrame:
+        """``msg`` as the frame at ``index``, or the error that stops it; with ``decode=False``
+        its points are left pending (:meth:`LogFrame.decoded`)."""
         from rbcdd.io.ros_messages import stamp_ns
 
         stamp = stamp_ns(msg.header)
         frame_id = str(msg.header.frame_id).lstrip("/")
         try:
-            points, rgb, frame = self._points(msg, stamp, frame_id)
+            intr = None
+            if self.msgtype == POINTS:
+                frame = self.query.frame or ("optical" if is_optical(frame_id) else "body")
+            else:
+                intr = self.intrinsics.get(stamp, self.latest)
+                if intr is None:
+                    raise ScanError(
+                        "no CameraInfo arrived before this frame: cannot back-project it"
+                    )
+                frame = self.query.frame or "optical"
             heading, notes = self._heading(stamp, frame_id, frame)
-            from rbcdd.io.arrays import make_scan
-
-            scan = make_scan(
-                points,
-                frame=frame,
-                rgb=rgb,
-                heading_deg=heading,
-                heading_source="tf" if heading is not None else None,
-                sidecar={
-                    "frame_index": index,
-                    "stamp_ns": stamp,
-                    "topic": self.topic,
-                    "frame_id": frame_id,
-                },
-                path=str(self.path),
+            sidecar = {"frame_index": index, "stamp_ns": stamp, "topic": self.topic}
+            make = MessageScan(
+                self.msgtype,
+                msg if decode else plain_message(msg),
+                intr,
+                frame,
+                heading,
+                {**sidecar, "frame_id": frame_id},
+                str(self.path),
             )
+            if not decode:
+                return LogFrame(index, stamp, self.topic, frame_id, None, None, notes, make)
+            scan = make()
         except ScanError as exc:
             return LogFrame(index, stamp, self.topic, frame_id, None, str(exc))
         return LogFrame(index, stamp, self.topic, frame_id, scan, None, notes)
-
-    def _points(self, msg: Any, stamp: int, frame_id: str) -> tuple[Any, Any, str]:
-        from rbcdd.io.depth import backproject
-        from rbcdd.io.ros_messages import compressed_depth, image_depth, pointcloud2_points
-
-        if self.msgtype == POINTS:
-            points, rgb = pointcloud2_points(msg)
-            return points, rgb, self.query.frame or ("optical" if is_optical(frame_id) else "body")
-        intr = self.intrinsics.get(stamp, self.latest)
-        if intr is None:
-            raise ScanError("no CameraInfo arrived before this frame: cannot back-project it")
-        depth = image_depth(msg) if self.msgtype == IMAGE else compressed_depth(msg)
-        if depth.shape != (intr.height, intr.width):
-            raise ScanError(
-                f"the depth image is {depth.shape[1]}x{depth.shape[0]}, its CameraInfo "
-                f"{intr.width}x{intr.height}"
-            )
-        return backproject(depth, intr), None, self.query.frame or "optical"
 
     def _heading(
         self, stamp: int, frame_id: str, frame: str
@@ -467,3 +459,75 @@ class _FrameDecoder:
             f"heading {heading:.1f}° from the camera's yaw {yaw:.1f}° in {self.query.heading_frame}"
         )
         return heading, (note,)
+
+
+def plain_message(msg: Any) -> Any:
+    """A deserialized message as nested :class:`types.SimpleNamespace` objects with the same
+    fields (its arrays kept): the message classes ``rosbags`` makes at run time do not
+    unpickle in another process, these do."""
+    from types import SimpleNamespace
+
+    if dataclasses.is_dataclass(msg) and not isinstance(msg, type):
+        return SimpleNamespace(
+            **{f.name: plain_message(getattr(msg, f.name)) for f in dataclasses.fields(msg)}
+        )
+    if isinstance(msg, list):
+        return [plain_message(m) for m in msg]
+    return msg
+
+
+@dataclasses.dataclass(frozen=True)
+class MessageScan:
+    """Makes the :class:`~rbcdd.scan.Scan` of one depth message; picklable, so that a worker
+    process can do it (:attr:`LogFrame.pending`).
+
+    Attributes
+    ----------
+    msgtype : the message's type (one of :data:`DEPTH_TYPES`).
+    msg : the message (or its :func:`plain_message`).
+    intrinsics : the camera's, for a depth image; None for a point cloud.
+    frame : "body" or "optical", the frame of its points.
+    heading_deg : the heading found in the transforms, or None.
+    sidecar, path : what the scan records of where it came from.
+    """
+
+    msgtype: str
+    msg: Any
+    intrinsics: Any
+    frame: str
+    heading_deg: float | None
+    sidecar: dict[str, Any]
+    path: str
+
+    def __call__(self) -> Scan:
+        """The scan, in the body frame.
+
+        Raises
+        ------
+        ScanError : the message cannot be decoded, or its points are not a scan.
+        """
+        from rbcdd.io.arrays import make_scan
+        from rbcdd.io.depth import backproject
+        from rbcdd.io.ros_messages import compressed_depth, image_depth, pointcloud2_points
+
+        rgb = None
+        if self.msgtype == POINTS:
+            points, rgb = pointcloud2_points(self.msg)
+        else:
+            intr = self.intrinsics
+            depth = image_depth(self.msg) if self.msgtype == IMAGE else compressed_depth(self.msg)
+            if depth.shape != (intr.height, intr.width):
+                raise ScanError(
+                    f"the depth image is {depth.shape[1]}x{depth.shape[0]}, its CameraInfo "
+                    f"{intr.width}x{intr.height}"
+                )
+            points = backproject(depth, intr)
+        return make_scan(
+            points,
+            frame=self.frame,
+            rgb=rgb,
+            heading_deg=self.heading_deg,
+            heading_source="tf" if self.heading_deg is not None else None,
+            sidecar=self.sidecar,
+            path=self.path,
+        )

@@ -16,17 +16,22 @@ back-projected in the camera's optical frame.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 from rbcdd.errors import ScanError
 from rbcdd.io.logs import FrameQuery, LogError, LogFrame, TopicInfo, choose_topic
+from rbcdd.scan import Scan
 
 PNG_TOPIC = "depth"
 """The name a depth folder's one topic goes by."""
 
 DEPTH_MSGTYPE = "16-bit PNG depth images"
+
+OPTICAL_FRAME_ID = "camera_optical_frame"
+"""The frame id of a depth image's points (back-projected in the camera's optical frame)."""
 
 
 def is_depth_folder(path: Path) -> bool:
@@ -152,28 +157,20 @@ class DepthFolderLog:
     def close(self) -> None:
         """Nothing to close."""
 
-    def _decode(self, index: int, query: FrameQuery) -> LogFrame:
-        from rbcdd.io.arrays import make_scan
-        from rbcdd.io.depth import backproject, read_colour, read_depth_png
-
+    def _decode(self, index: int, query: FrameQuery, decode: bool = True) -> LogFrame:
         f = self._frames[index]
+        make = functools.partial(
+            _image_scan, f, self.scale, self.intrinsics, query.frame or "optical", index
+        )
+        if not decode:
+            return LogFrame(index, f.stamp_ns, PNG_TOPIC, OPTICAL_FRAME_ID, None, pending=make)
         try:
-            depth = read_depth_png(f.depth, self.scale)
-            rgb = read_colour(f.rgb) if f.rgb is not None else None
-            if rgb is not None and rgb.shape[:2] != depth.shape:
-                rgb = None
-            scan = make_scan(
-                backproject(depth, self.intrinsics),
-                frame=query.frame or "optical",
-                rgb=rgb,
-                sidecar={"frame_index": index, "stamp_ns": f.stamp_ns, "topic": PNG_TOPIC},
-                path=str(f.depth),
-            )
+            scan = make()
         except ScanError as exc:
-            return LogFrame(index, f.stamp_ns, PNG_TOPIC, "", None, f"{f.depth.name}: {exc}")
-        return LogFrame(index, f.stamp_ns, PNG_TOPIC, "camera_optical_frame", scan)
+            return LogFrame(index, f.stamp_ns, PNG_TOPIC, "", None, str(exc))
+        return LogFrame(index, f.stamp_ns, PNG_TOPIC, OPTICAL_FRAME_ID, scan)
 
-    def frames(self, query: FrameQuery) -> Iterator[LogFrame]:
+    def frames(self, query: FrameQuery, decode: bool = True) -> Iterator[LogFrame]:
         self.depth_topic(query.topic)
         if query.heading_frame is not None:
             raise LogError("a folder of depth images records no transforms: no --heading-frame")
@@ -181,4 +178,30 @@ class DepthFolderLog:
         step = 1.0 if not self.tum else 1e-9  # PNG folders count frames, TUM stamps are ns
         for index, f in enumerate(self._frames):
             if query.wanted(index, (f.stamp_ns - first_ns) * step):
-                yield self._decode(index, query)
+                yield self._decode(index, query, decode)
+
+
+def _image_scan(f: Any, scale: float, intrinsics: Any, frame: str, index: int) -> Scan:
+    """The scan of one depth image on disk (and its colour image, when it has one).
+
+    Raises
+    ------
+    ScanError : the image cannot be read or back-projected; the message names the file.
+    """
+    from rbcdd.io.arrays import make_scan
+    from rbcdd.io.depth import backproject, read_colour, read_depth_png
+
+    try:
+        depth = read_depth_png(f.depth, scale)
+        rgb = read_colour(f.rgb) if f.rgb is not None else None
+        if rgb is not None and rgb.shape[:2] != depth.shape:
+            rgb = None
+        return make_scan(
+            backproject(depth, intrinsics),
+            frame=frame,
+            rgb=rgb,
+            sidecar={"frame_index": index, "stamp_ns": f.stamp_ns, "topic": PNG_TOPIC},
+            path=str(f.depth),
+        )
+    except ScanError as exc:
+        raise ScanError(f"{f.depth.name}: {exc}") from None

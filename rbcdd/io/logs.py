@@ -23,8 +23,8 @@ the wall the camera faces is the one a multiple of 90° from its yaw.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Sized
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator, Sized
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -75,9 +75,14 @@ class LogFrame:
     stamp_ns : the frame's header stamp, nanoseconds (a PNG folder without clock: the index).
     topic : the topic it came from.
     frame_id : the camera frame its points are in.
-    scan : the frame as a scan (in the body frame, as every scan), or None when it failed.
+    scan : the frame as a scan (in the body frame, as every scan), or None when it failed or
+        is not made yet.
     error : why it failed, else None.
     notes : what reading it did (the heading taken from the transforms, or why not).
+    pending : for a frame read with ``decode=False``, what makes its scan (it raises
+        :class:`~rbcdd.errors.ScanError` when the frame cannot be decoded): a picklable
+        callable holding the message's data, so that a worker process can decode it
+        (:meth:`decoded`); else None.
     """
 
     index: int
@@ -87,6 +92,18 @@ class LogFrame:
     scan: Scan | None
     error: str | None = None
     notes: tuple[str, ...] = field(default_factory=tuple)
+    pending: Callable[[], Scan] | None = None
+
+    def decoded(self) -> LogFrame:
+        """This frame with its scan made (or its error) when decoding was left ``pending``;
+        else the frame itself."""
+        if self.pending is None:
+            return self
+        try:
+            scan = self.pending()
+        except ScanError as exc:
+            return replace(self, scan=None, error=str(exc), notes=(), pending=None)
+        return replace(self, scan=scan, pending=None)
 
 
 @dataclass(frozen=True)
@@ -156,8 +173,11 @@ class RobotLog(Protocol):
         """
         ...
 
-    def frames(self, query: FrameQuery) -> Iterator[LogFrame]:
+    def frames(self, query: FrameQuery, decode: bool = True) -> Iterator[LogFrame]:
         """The topic's frames in order, as the query selects them.
+
+        With ``decode=False`` each frame's points are left to :meth:`LogFrame.decoded` (the
+        message is read and its stamp, frame and heading found here).
 
         Raises
         ------
