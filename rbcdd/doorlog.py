@@ -218,20 +218,13 @@ def _run_pool(
     """The frames on ``workers`` processes, at most ``2 x workers`` (and :data:`PRIOR_LAG`) in
     flight, settled in order (those in flight when the log breaks off are settled before the
     error goes on)."""
-    from rbcdd.parallel import process_pool
+    from rbcdd.parallel import ordered_map
 
-    with process_pool(workers) as pool:
-        pending: collections.deque[tuple[PosedFrame, LogFrame, Any]] = collections.deque()
+    def jobs() -> Iterator[tuple[tuple[PosedFrame, LogFrame], tuple[Any, ...]]]:
+        for seq, posed in enumerate(frames):
+            frame = prepared(posed, seq)
+            yield (posed, frame), (frame, params, file)
 
-        def drain(keep: int) -> None:
-            while len(pending) > keep:
-                posed, frame, fut = pending.popleft()
-                settle(posed, frame, fut.result())
-
-        try:
-            for seq, posed in enumerate(frames):
-                frame = prepared(posed, seq)
-                pending.append((posed, frame, pool.submit(frame_report, frame, params, file)))
-                drain(min(2 * workers - 1, PRIOR_LAG))
-        finally:
-            drain(0)
+    in_flight = min(2 * workers - 1, PRIOR_LAG)
+    for (posed, frame), outcome in ordered_map(frame_report, jobs(), workers, in_flight):
+        settle(posed, frame, outcome)

@@ -8,10 +8,15 @@ handles it and cancels what is queued.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import os
-from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import Future, ProcessPoolExecutor
+from typing import Any, TypeVar
+
+K = TypeVar("K")
+R = TypeVar("R")
 
 BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
@@ -45,3 +50,47 @@ def process_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
             else:
                 os.environ[k] = v
     pool.shutdown(wait=True)
+
+
+def ordered_map(
+    fn: Callable[..., R],
+    jobs: Iterable[tuple[K, tuple[Any, ...]]],
+    workers: int,
+    in_flight: int,
+) -> Iterator[tuple[K, R]]:
+    """``fn(*args)`` for each ``(key, args)`` of ``jobs`` on ``workers`` spawned processes
+    (:func:`process_pool`), given back in the jobs' order as ``(key, result)``.
+
+    Jobs are drawn one at a time, and each is drawn only once at most ``in_flight`` of those
+    drawn before are still unanswered: a job may depend on the results given back before it
+    was drawn, and memory holds a few jobs whatever their number. When drawing a job raises
+    (a log that breaks off part-way), the jobs in flight are given back first, then the
+    error goes on. A consumer that stops early cancels what is queued.
+
+    Parameters
+    ----------
+    fn : a picklable function (module-level), run in the workers.
+    jobs : ``(key, args)`` pairs; ``key`` stays here and comes back with ``fn(*args)``.
+    workers : processes.
+    in_flight : jobs left unanswered when the next is drawn (0: one at a time).
+    """
+    pending: collections.deque[tuple[K, Future[R]]] = collections.deque()
+    source = iter(jobs)
+    with process_pool(workers) as pool:
+        while True:
+            try:
+                key, args = next(source)
+            except StopIteration:
+                break
+            except Exception:
+                while pending:
+                    done, fut = pending.popleft()
+                    yield done, fut.result()
+                raise
+            pending.append((key, pool.submit(fn, *args)))
+            while len(pending) > in_flight:
+                done, fut = pending.popleft()
+                yield done, fut.result()
+        while pending:
+            done, fut = pending.popleft()
+            yield done, fut.result()

@@ -7,8 +7,9 @@ refined by least squares (PCA) on its inliers.
 
 Two additions, both switchable:
 
-- ``adaptive``: the inlier distance widens to 2.5 sigma of the region's own residuals, since a
-  fixed 1 cm is inside the depth noise of any RGB-D sensor beyond about 2 m;
+- ``adaptive``: the inlier distance widens to 3 sigma of the region's own depth noise
+  (measured from residual differences between grid neighbours, up to a cap), since a fixed
+  1 cm is inside the depth noise of any RGB-D sensor beyond about 2 m;
 - ``grow_back``: the points the segmentation left between regions (where the normal window
   straddled an edge) are re-attached to the plane beside them when they lie on it, so that a
   plane's extent reaches its true edge instead of stopping a window's width short of it.

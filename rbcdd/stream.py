@@ -11,7 +11,6 @@ log's length.
 
 from __future__ import annotations
 
-import collections
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
@@ -81,15 +80,8 @@ def detect_frames(
             report, error = frame_report(frame, params, file)
             yield FrameResult(_light(frame), report, error)
         return
-    from rbcdd.parallel import process_pool
+    from rbcdd.parallel import ordered_map
 
-    with process_pool(workers) as pool:
-        pending: collections.deque[tuple[LogFrame, Any]] = collections.deque()
-        for frame in frames:
-            pending.append((_light(frame), pool.submit(frame_report, frame, params, file)))
-            while len(pending) >= 2 * workers:
-                done, fut = pending.popleft()
-                yield FrameResult(done, *fut.result())
-        while pending:
-            done, fut = pending.popleft()
-            yield FrameResult(done, *fut.result())
+    jobs = ((_light(frame), (frame, params, file)) for frame in frames)
+    for done, outcome in ordered_map(frame_report, jobs, workers, 2 * workers - 1):
+        yield FrameResult(done, *outcome)

@@ -58,6 +58,10 @@ def test_a_cut_bag_reports_the_frames_before_then_one_error_line(bag: Path, tmp_
     assert 0 < len(frames) < 5 and frames == list(range(len(frames)))
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"rbcdd: {cut}: the bag is damaged after")
+    # with workers, the frames in flight when the damage is met are reported too
+    code, two, err_two = run(["detect", "--json", str(cut), "--workers", "2"])
+    assert code == 2 and err_two == err
+    assert [_without_timings(r) for r in _lines(two)] == [_without_timings(r) for r in _lines(out)]
 
 
 def test_several_depth_topics_and_none_chosen_is_status_2_with_the_list(tmp_path: Path) -> None:

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import os
 import signal
+from collections.abc import Iterator
 
-from rbcdd.parallel import BLAS_THREAD_VARS, process_pool
+import pytest
+
+from rbcdd.parallel import BLAS_THREAD_VARS, ordered_map, process_pool
 
 
 def _worker_state() -> tuple[int, dict[str, str | None]]:
@@ -23,3 +26,35 @@ def test_workers_leave_ctrl_c_to_the_parent_and_run_one_blas_thread() -> None:
     assert env == dict.fromkeys(BLAS_THREAD_VARS, "1")
     assert {k: os.environ.get(k) for k in BLAS_THREAD_VARS} == before, "the parent's is restored"
     assert signal.getsignal(signal.SIGINT) == handler_before, "the parent's is left alone"
+
+
+def test_ordered_map_gives_results_in_order_drawing_jobs_only_as_results_come_back() -> None:
+    given: list[int] = []
+    drawn: list[tuple[int, int]] = []  # (job, results given back when it was drawn)
+
+    def jobs() -> Iterator[tuple[int, tuple[int, int]]]:
+        for i in range(12):
+            drawn.append((i, len(given)))
+            yield i, (i, 2)
+
+    for key, result in ordered_map(pow, jobs(), workers=2, in_flight=3):
+        assert result == key**2
+        given.append(key)
+    assert given == list(range(12))
+    # a job is drawn once at most 3 of those before it are unanswered: job i after i - 3
+    assert all(answered >= i - 3 for i, answered in drawn)
+    assert any(answered == i - 3 for i, answered in drawn[3:])
+
+
+def test_ordered_map_gives_back_the_jobs_in_flight_before_the_sources_error() -> None:
+    def jobs() -> Iterator[tuple[int, tuple[int, int]]]:
+        for i in range(5):
+            yield i, (i, 3)
+        raise OSError("the log breaks off")
+
+    given: list[int] = []
+    with pytest.raises(OSError, match="breaks off"):
+        for key, result in ordered_map(pow, jobs(), workers=2, in_flight=3):
+            assert result == key**3
+            given.append(key)
+    assert given == [0, 1, 2, 3, 4]
