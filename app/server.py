@@ -29,6 +29,7 @@ Run it with ``rbcdd app [SCAN | DIR] [--host HOST] [--port PORT] [--max-upload-m
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import re
 import sys
@@ -65,7 +66,7 @@ from app.viser_compat import wait_sent
 from app.worker import Worker
 from rbcdd.errors import ParamError, RbcddError, ScanError, StageError
 from rbcdd.io import SCAN_SUFFIXES
-from rbcdd.params import Params, parse_params_toml
+from rbcdd.params import Params, TrackParams, params_and_tracks, tables_toml, toml_tables
 from rbcdd.pipeline import Cancelled, Pipeline, PipelineResult
 
 PIPELINE_CACHE_SIZE = 4
@@ -166,6 +167,7 @@ class DebuggerApp:
         self.notices: list[Notice] = []
         self._lock = threading.RLock()
         self._params = Params()
+        self._tracks = TrackParams()  # the door map's, from a parameter file's [tracks]
         self._source = initial
         self._shown: Outcome | None = None
         # the outcome (and plane choice) whose panels are shown but whose scene is not drawn yet
@@ -272,7 +274,11 @@ class DebuggerApp:
         snap_viser.on_click(lambda e: self._send_snapshot(e, "viser"))
         snap_html.on_click(lambda e: self._send_snapshot(e, "html"))
         self.timeline = TimelineTab(
-            self.load_source, lambda: self.params, self.server, tabs.add_tab("Timeline")
+            self.load_source,
+            lambda: self.params,
+            self.server,
+            tabs.add_tab("Timeline"),
+            lambda: self.tracks,
         )
         self.scenario = ScenarioTab(self.load_source, gui, tabs.add_tab("Scenario"))
         self.failures = FailuresTab(self, tabs.add_tab("Failures"))
@@ -283,6 +289,11 @@ class DebuggerApp:
     def params(self) -> Params:
         """The parameters last asked for (what the controls show)."""
         return self._params
+
+    @property
+    def tracks(self) -> TrackParams:
+        """The door map's parameters (a loaded parameter file's ``[tracks]``, else defaults)."""
+        return self._tracks
 
     @property
     def shown(self) -> Outcome | None:
@@ -299,10 +310,13 @@ class DebuggerApp:
             self.status.content = f"… running ({md_text(cause)})"
             return self.worker.submit(request)
 
-    def set_params(self, params: Params, cause: str) -> None:
-        """Show ``params`` in the controls and run with them."""
+    def set_params(self, params: Params, cause: str, tracks: TrackParams | None = None) -> None:
+        """Show ``params`` in the controls and run with them (and build the door map with
+        ``tracks``, when given)."""
         with self._lock:
             self._params = params
+            if tracks is not None:
+                self._tracks = tracks
             self.controls.show(params)
             self._submit(cause)
         self.timeline.params_changed()
@@ -348,12 +362,19 @@ class DebuggerApp:
             self.controls.show(self._params)
 
     def _reset_params(self) -> None:
-        self.set_params(Params(), "reset to defaults")
+        self.set_params(Params(), "reset to defaults", TrackParams())
+
+    def params_toml(self) -> str:
+        """The parameter file of what the app runs with: the pipeline's sections and the door
+        map's ``[tracks]`` (what ``rbcdd doors --params`` reads)."""
+        with self._lock:
+            tables = {**self._params.to_dict(), "tracks": dataclasses.asdict(self._tracks)}
+        return tables_toml(tables)
 
     def _save_params(self, event: viser.GuiEvent[Any]) -> None:
         if event.client is not None:
             event.client.send_file_download(
-                "rbcdd_params.toml", self._params.to_toml().encode("utf-8"), save_immediately=True
+                "rbcdd_params.toml", self.params_toml().encode("utf-8"), save_immediately=True
             )
 
     def _upload_refused(self, name: str, declared: int, received: int | None = None) -> None:
@@ -378,14 +399,17 @@ class DebuggerApp:
         if self.too_large(f):
             return
         try:
-            params = parse_params_toml(f.content.decode("utf-8"), f.name or "upload")
+            source = f.name or "upload"
+            params, tracks = params_and_tracks(
+                toml_tables(f.content.decode("utf-8"), source), source
+            )
         except UnicodeDecodeError:
             self.notify("Cannot load parameters", f"{f.name}: not a UTF-8 text file")
             return
         except ParamError as exc:
             self.notify("Cannot load parameters", str(exc))
             return
-        self.set_params(params, f"params from {f.name}")
+        self.set_params(params, f"params from {f.name}", tracks)
 
     def _toggled(self, name: str, event: viser.GuiEvent[Any]) -> None:
         self.layers.set_visible(name, bool(event.target.value))

@@ -43,7 +43,7 @@ from app.panels import set_value
 from app.sources import ScanSource
 from rbcdd.errors import ScanError
 from rbcdd.io.logs import FrameQuery, RobotLog
-from rbcdd.params import Params
+from rbcdd.params import Params, TrackParams
 
 NOT_RUN, NO_DOOR, CLOSED, FAILED = 0, 1, 2, 3
 VERDICT_NAMES = {
@@ -253,6 +253,7 @@ def _strip_pass(
     options: dict[str, Any],
     topic: str,
     params: Params,
+    tracks: TrackParams,
     fixed: str | None,
     out: Any,
     stop: Any,
@@ -279,7 +280,13 @@ def _strip_pass(
         log = open_log(path, **options)
         if fixed is not None:
             run = run_doors(
-                log, FrameQuery(topic=topic), params, fixed=fixed, on_frame=sent, stop=stop.is_set
+                log,
+                FrameQuery(topic=topic),
+                params,
+                fixed=fixed,
+                track_params=tracks,
+                on_frame=sent,
+                stop=stop.is_set,
             )
             if not stop.is_set():
                 out.put(("map", run.door_map.to_json()))
@@ -321,8 +328,10 @@ class TimelineTab:
         params: Callable[[], Params],
         server: viser.ViserServer,
         tab: viser.GuiTabHandle,
+        tracks: Callable[[], TrackParams] = TrackParams,
     ) -> None:
         self._load_source, self._params, self.server, self.tab = load_source, params, server, tab
+        self._tracks = tracks
         self.session: LogSession | None = None
         self.verdicts = np.zeros(0, dtype=np.int8)
         self.carried: dict[int, float] = {}
@@ -493,7 +502,13 @@ class TimelineTab:
         )
         ctx = multiprocessing.get_context("spawn")
         out, stop = ctx.Queue(), ctx.Event()
-        args = (str(session.log.path), session.options, session.topic, self._params())
+        args = (
+            str(session.log.path),
+            session.options,
+            session.topic,
+            self._params(),
+            self._tracks(),
+        )
         proc = ctx.Process(
             target=_strip_pass, args=(*args, session.fixed_frame, out, stop), daemon=True
         )

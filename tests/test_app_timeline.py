@@ -7,6 +7,8 @@ behind the robot."""
 
 from __future__ import annotations
 
+import queue
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -17,7 +19,8 @@ import pytest
 
 from app.main import AppHandle, serve
 from app.panels import set_value
-from app.timeline import CLOSED, NO_DOOR, NOT_RUN, next_change, strip_figure
+from app.timeline import CLOSED, NO_DOOR, NOT_RUN, _strip_pass, next_change, strip_figure
+from rbcdd.params import Params, TrackParams
 from rbcdd.synth.drive import random_drive
 from rbcdd.synth.record import write_drive
 
@@ -179,3 +182,56 @@ def test_scrubbing_a_bag_in_the_browser(browser: Any, app: AppHandle) -> None:
         assert page.locator(".js-plotly-plot").count() >= 2, "the strip and the door map"
     finally:
         page.close()
+
+
+def _door_map_of_strip_pass(bag: Path, tracks: TrackParams) -> dict[str, Any]:
+    """The door map the strip's pass sends, run in this process."""
+    out: queue.Queue[Any] = queue.Queue()
+    _strip_pass(
+        str(bag), {}, "/camera/depth/points", Params(), tracks, "map", out, threading.Event()
+    )
+    sent = []
+    while not out.empty():
+        sent.append(out.get())
+    maps = [m[1] for m in sent if isinstance(m, tuple) and m[0] == "map"]
+    assert len(maps) == 1 and sent[-1] is None
+    return maps[0]
+
+
+def test_the_strip_pass_builds_the_door_map_with_the_parameter_files_tracks(
+    drive_bag: Path,
+) -> None:
+    default = _door_map_of_strip_pass(drive_bag, TrackParams())
+    # a door only 0.5 m away counts as in a frame's view: the frames it was missed in drop out
+    near = _door_map_of_strip_pass(drive_bag, TrackParams(max_range_m=0.5))
+    (door,) = default["doors"]
+    (near_door,) = near["doors"]
+    assert door["frames_in_view"] > door["frames_closed"]
+    assert near_door["frames_in_view"] == near_door["frames_closed"] == door["frames_closed"]
+
+
+def test_a_parameter_file_sets_the_door_maps_tracks_and_the_saved_file_keeps_them(
+    app: AppHandle,
+) -> None:
+    import viser
+
+    from rbcdd.params import params_and_tracks, toml_tables
+
+    a = app.app
+
+    class _Upload:
+        def __init__(self, name: str, content: bytes) -> None:
+            self.target = type("T", (), {"value": viser.UploadedFile(name, content)})()
+
+    a._load_params(_Upload("p.toml", b"[tracks]\nmax_range_m = 3.0\n"))  # type: ignore[arg-type]
+    assert a.tracks == TrackParams(max_range_m=3.0) and a.params == Params()
+    assert params_and_tracks(toml_tables(a.params_toml())) == (
+        Params(),
+        TrackParams(max_range_m=3.0),
+    )
+    a._load_params(_Upload("bad.toml", b"[tracks]\nmax_range_m = -1.0\n"))  # type: ignore[arg-type]
+    assert a.notices[-1].title == "Cannot load parameters" and "max_range_m" in a.notices[-1].body
+    assert a.tracks == TrackParams(max_range_m=3.0)
+    a._reset_params()
+    assert a.tracks == TrackParams()
+    assert a.wait_idle(60)
