@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -13,11 +14,15 @@ from scipy.spatial import ConvexHull, QhullError
 
 from rbcdd.extents import (
     _band_seen_through,
-    _boundary,
     _cross,
+    _dot3,
     _edge_flags,
     _fill,
     _fill_kernel,
+    _min_area_kernel,
+    _nanmedian,
+    _neighbour_flags_kernel,
+    _norm3,
     box_of,
     hull_candidates,
     min_area_rect,
@@ -271,14 +276,68 @@ def test_fill_is_not_cut_by_the_sparse_rows_of_a_slanted_end() -> None:
     assert _fill_kernel(cut, 1.0, 18, 40) == (len(cut) / (18 * 40), 20, 20)
 
 
+def _boundary_of(labels: np.ndarray) -> np.ndarray:
+    """(h, w) bool: pixels with an 8-neighbour outside the image or of another label."""
+    h, w = labels.shape
+    padded = np.full((h + 2, w + 2), np.iinfo(labels.dtype).min, dtype=labels.dtype)
+    padded[1:-1, 1:-1] = labels
+    out = np.zeros((h, w), dtype=bool)
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            out |= padded[1 + dr : h + 1 + dr, 1 + dc : w + 1 + dc] != labels
+    return out
+
+
 def test_boundary_marks_pixels_beside_another_label_or_the_border() -> None:
     labels = np.full((5, 6), 1, dtype=np.int32)
     labels[2, 3] = -1
     want = np.ones((5, 6), dtype=bool)
     want[1:4, 1:5] = False
-    want[1:4, 2:5] = True  # the hole's 8 neighbours, and the hole itself
+    want[1:4, 2:5] = True  # the hole's 8 neighbours
     want[1:4, 1] = False
-    np.testing.assert_array_equal(_boundary(labels), want)
+    rows, cols, boundary, *_ = _neighbour_flags_kernel(
+        labels, np.ones((5, 6, 3), dtype=np.float32), np.ones((5, 6), dtype=bool),
+        np.array([[-1.0, 0.0, 0.0]] * 2), np.ones(2), np.full(2, 0.02), 0.004, 4.0,
+    )  # fmt: skip
+    assert len(rows) == 29  # every labelled pixel, row-major
+    np.testing.assert_array_equal(
+        np.ravel_multi_index((rows, cols), (5, 6)), np.flatnonzero(labels >= 0)
+    )
+    np.testing.assert_array_equal(boundary, want[rows, cols])
+    np.testing.assert_array_equal(_boundary_of(labels)[rows, cols], want[rows, cols])
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_the_kernels_sums_are_numpys_to_the_bit(seed: int) -> None:
+    # the compiled edge flags and clipping must give what numpy gave, bit for bit
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=(64, 3)) * rng.uniform(0.01, 10.0, size=(64, 1))
+    n = rng.normal(size=(64, 3))
+    norm = [_norm3(*v) for v in q]
+    np.testing.assert_array_equal(norm, np.linalg.norm(q, axis=1))
+    np.testing.assert_array_equal(
+        [_dot3(*a, *b) for a, b in zip(q, n, strict=True)], np.einsum("ij,ij->i", q, n)
+    )
+    np.testing.assert_array_equal([_dot3(*a, *a) for a in q], np.einsum("ij,ij->i", q, q))
+    x = np.round(q[: int(rng.integers(1, 64)), 0], 1)  # ties
+    x[rng.uniform(size=len(x)) < 0.2] = np.nan
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all NaN
+        want = np.nanmedian(x)
+    np.testing.assert_array_equal(_nanmedian(x), want)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(3, 40))
+def test_min_area_kernel_is_numpys_argmin(seed: int, k: int) -> None:
+    rng = np.random.default_rng(seed)
+    hull = rng.normal(size=(k, 2)) * rng.uniform(0.1, 3.0, 2)
+    angles = np.sort(rng.uniform(0.0, np.pi / 2, int(rng.integers(1, k + 1))))
+    c, s = np.cos(angles), np.sin(angles)
+    xr = hull[:, 0][None] * c[:, None] + hull[:, 1][None] * s[:, None]
+    yr = -hull[:, 0][None] * s[:, None] + hull[:, 1][None] * c[:, None]
+    assert _min_area_kernel(hull, c, s) == int(np.argmin(np.ptp(xr, axis=1) * np.ptp(yr, axis=1)))
 
 
 @settings(max_examples=50, deadline=None)
@@ -294,7 +353,7 @@ def test_edge_flags_are_only_on_the_planes_boundaries() -> None:
         res.normals,  # type: ignore[attr-defined]
         res.planes,  # type: ignore[attr-defined]
     )
-    on = _boundary(res.planes.labels)[rows, cols]  # type: ignore[attr-defined]
+    on = _boundary_of(res.planes.labels)[rows, cols]  # type: ignore[attr-defined]
     np.testing.assert_array_equal(boundary, on)
     assert not (border | missing | occluded)[~on].any() and np.isnan(depth[~on]).all()
     assert border.any() and occluded.any() and np.isfinite(depth[occluded]).all()
