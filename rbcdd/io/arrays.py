@@ -19,7 +19,7 @@ from rbcdd.errors import ScanError
 from rbcdd.io.organize import MIN_POINTS as MIN_GRID_POINTS
 from rbcdd.io.organize import organize as to_grid
 from rbcdd.io.sidecar import finite
-from rbcdd.scan import Scan, optical_to_body, wrap_deg
+from rbcdd.scan import Scan, wrap_deg
 
 MAX_WORKING_POINTS = 640 * 480
 """Unorganized clouds above this are subsampled (deterministically) to bound the work: one frame
@@ -41,11 +41,15 @@ MILLIMETRE_MEDIAN_RANGE = 100.0
 
 
 @njit(cache=True)
-def _clean_kernel(flat: np.ndarray, out: np.ndarray) -> tuple[int, int, int, float, np.ndarray]:
+def _clean_kernel(
+    flat: np.ndarray, out: np.ndarray, optical: bool
+) -> tuple[int, int, int, float, np.ndarray]:
     """One pass over (N, 3) points: write them to ``out`` (float32) with every point that has
-    a non-finite coordinate, or lies at exactly (0, 0, 0), set to NaN; return the number of
-    valid points, of points with an infinite coordinate, of points at the origin, the largest
-    absolute coordinate of the valid ones, and their (min x, min y, min z, max x, max y, max z).
+    a non-finite coordinate, or lies at exactly (0, 0, 0), set to NaN, and with ``optical``
+    turned from the optical frame into the body frame as
+    :func:`~rbcdd.scan.optical_to_body` does; return the number of valid points, of points with
+    an infinite coordinate, of points at the origin, the largest absolute coordinate of the
+    valid ones, and their (min x, min y, min z, max x, max y, max z) as given.
     """
     n_valid, n_inf, n_origin = 0, 0, 0
     biggest = 0.0
@@ -64,7 +68,10 @@ def _clean_kernel(flat: np.ndarray, out: np.ndarray) -> tuple[int, int, int, flo
             out[i, 0] = out[i, 1] = out[i, 2] = np.nan
             continue
         n_valid += 1
-        out[i, 0], out[i, 1], out[i, 2] = x, y, z
+        if optical:
+            out[i, 0], out[i, 1], out[i, 2] = z, -x, -y
+        else:
+            out[i, 0], out[i, 1], out[i, 2] = x, y, z
         for k, v in enumerate((x, y, z)):
             biggest = max(biggest, abs(v))
             box[k] = min(box[k], v)
@@ -72,15 +79,19 @@ def _clean_kernel(flat: np.ndarray, out: np.ndarray) -> tuple[int, int, int, flo
     return n_valid, n_inf, n_origin, biggest, box
 
 
-def validate_points(xyz: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
-    """Check units and content; return float32 points (non-finite set to NaN) and notes."""
+def validate_points(xyz: np.ndarray, optical: bool = False) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Check units and content; return float32 points (non-finite set to NaN) and notes.
+
+    With ``optical`` the points are given in the camera's optical frame and returned in the
+    body frame (:func:`~rbcdd.scan.optical_to_body`), in the same pass.
+    """
     notes: list[str] = []
     arr = np.asarray(xyz)
     if arr.dtype not in (np.float32, np.float64):
         arr = arr.astype(np.float64)
     flat = np.ascontiguousarray(arr.reshape(-1, 3))
     out = np.empty(flat.shape, dtype=np.float32)
-    n_valid, n_inf, n_origin, biggest, box = _clean_kernel(flat, out)
+    n_valid, n_inf, n_origin, biggest, box = _clean_kernel(flat, out, optical)
     if n_inf:
         notes.append(f"{n_inf} points with infinite coordinates set to no-return")
     # (0, 0, 0) is where drivers that write no NaN put a pixel without a return (the Azure
@@ -176,11 +187,9 @@ def make_scan(
         raise ScanError(f"points have shape {arr.shape}; expected (H, W, 3) or (N, 3)")
     if arr.size == 0:
         raise ScanError("scan is empty")
-    pts, notes = validate_points(arr)
-    if frame == "optical":
-        pts = optical_to_body(pts)
-    elif frame != "body":
+    if frame not in ("body", "optical"):
         raise ScanError(f"unknown frame {frame!r}; use 'body' or 'optical'")
+    pts, notes = validate_points(arr, optical=frame == "optical")
     if pts.ndim == 2:
         keep = np.isfinite(pts).all(axis=1)
         if not keep.all():
