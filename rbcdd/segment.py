@@ -290,19 +290,31 @@ def region_planes(
 def _otsu(values: np.ndarray) -> float:
     """Otsu's threshold of finite ``values`` (M,) on a 64-bin histogram (a bin's upper edge).
 
-    The histogram is ``np.histogram(values, bins=64)``'s, bin for bin; the edges come from
-    numpy, the counting and the class statistics from a compiled pass.
+    The histogram is ``np.histogram(values, bins=64)``'s, bin for bin (see :func:`_otsu_kernel`).
     """
-    lo, hi = float(values.min()), float(values.max())
-    if lo == hi:  # as np.histogram widens an empty range
-        lo, hi = lo - 0.5, hi + 0.5
-    edges = np.linspace(lo, hi, 65)
-    return float(_otsu_kernel(np.ascontiguousarray(values, dtype=np.float64), edges))
+    return float(_otsu_kernel(np.ascontiguousarray(values, dtype=np.float64)))
 
 
 @njit(cache=True)
-def _otsu_kernel(values: np.ndarray, edges: np.ndarray) -> float:
-    nb = edges.shape[0] - 1
+def _otsu_kernel(values: np.ndarray) -> float:
+    """:func:`_otsu` of float64 ``values`` (M,), M >= 1.
+
+    The 65 bin edges are ``np.linspace``'s (start plus k steps, the last edge the maximum) over
+    the values' range, widened by 0.5 either way when it is empty as ``np.histogram`` widens it;
+    a value's bin is ``np.histogram``'s, corrected within an ulp of an edge.
+    """
+    lo, hi = values[0], values[0]
+    for x in values:
+        lo, hi = min(lo, x), max(hi, x)
+    if lo == hi:
+        lo, hi = lo - 0.5, hi + 0.5
+    nb = 64
+    edges = np.empty(nb + 1)
+    step = (hi - lo) / nb
+    for k in range(nb):
+        # as np.linspace scales when the step underflows to zero
+        edges[k] = (k * step if step != 0.0 else k / nb * (hi - lo)) + lo
+    edges[nb] = hi
     first, last = edges[0], edges[nb]
     hist = np.zeros(nb, dtype=np.int64)
     for x in values:
@@ -353,21 +365,18 @@ def _facing_layers_grid(
 
     Returns the labels with the new regions numbered after the existing ones, and how many.
     """
-    w = labels.shape[1]
-    x = pts[..., 0]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rng = np.linalg.norm(pts, axis=2)
-        along = np.abs(x) / rng  # cosine of the ray's angle from the x axis
-        tol = edge_tolerance(rng, params) * along + _FACING_TOL_M
-        # only where the view is oblique enough to blend normals; elsewhere what region
-        # growing left out (clutter, edges, steps) it left out for a reason
-        oblique = along < math.cos(math.radians(_FACING_MIN_OBLIQUE_DEG))
-    free = valid & (labels < 0) & oblique
-    if free.sum() < params.min_region_size:
+    idx, xp, tp = _left_over_kernel(
+        pts,
+        labels,
+        valid,
+        params.edge_base_m,
+        params.edge_quad,
+        math.cos(math.radians(_FACING_MIN_OBLIQUE_DEG)),
+    )
+    if len(idx) < params.min_region_size:
         return labels, 0
+    w = labels.shape[1]
     # every left-over point, spent or not, is what a peak's prominence is judged against
-    idx = np.flatnonzero(free)
-    xp, tp = x.ravel()[idx], tol.ravel()[idx]
     unspent = np.ones(len(idx), dtype=bool)
     out = labels.copy()
     flat_out = out.ravel()
@@ -410,6 +419,40 @@ def _facing_layers_grid(
     return out, added
 
 
+@njit(cache=True)
+def _left_over_kernel(
+    pts: np.ndarray,
+    labels: np.ndarray,
+    valid: np.ndarray,
+    edge_base_m: float,
+    edge_quad: float,
+    max_along: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The valid points (h, w, 3; m) no region of ``labels`` (h, w) took whose ray's cosine from
+    the x axis is under ``max_along``: their flat pixel indices (M,, ascending), x (M,; m) and
+    tolerance in x (M,; m), the edge tolerance (:func:`edge_tolerance`) projected on x plus
+    ``_FACING_TOL_M``, in float64 as numpy computes them."""
+    h, w = labels.shape
+    idx = np.empty(h * w, dtype=np.int64)
+    xp = np.empty(h * w)
+    tp = np.empty(h * w)
+    m = 0
+    for i in range(h):
+        for j in range(w):
+            if not (valid[i, j] and labels[i, j] < 0):
+                continue
+            x, y, z = np.float64(pts[i, j, 0]), np.float64(pts[i, j, 1]), np.float64(pts[i, j, 2])
+            rng = math.sqrt(x * x + y * y + z * z)
+            along = abs(x) / rng if rng != 0.0 else np.nan  # cosine of the ray's angle from x
+            # only where the view is oblique enough to blend normals; elsewhere what region
+            # growing left out (clutter, edges, steps) it left out for a reason
+            if along < max_along:
+                idx[m], xp[m] = i * w + j, x
+                tp[m] = (edge_base_m + edge_quad * rng * rng) * along + _FACING_TOL_M
+                m += 1
+    return idx[:m], xp[:m], tp[:m]
+
+
 def _split_layers_grid(
     pts: np.ndarray, nrm: np.ndarray, labels: np.ndarray, params: SegmentParams
 ) -> tuple[np.ndarray, int]:
@@ -438,83 +481,396 @@ def _split_layers_grid(
             sl = objects[r] if r < len(objects) else None
             if sl is None:
                 continue
-            mask = out[sl] == r
-            if mask.sum() < 2 * params.min_region_size:
+            block = out[sl]
+            mask = block == r
+            count = int(np.count_nonzero(mask))
+            if count < 2 * params.min_region_size:
                 continue
-            inside = pts[sl][mask]
-            rng = np.linalg.norm(inside[:: max(1, len(inside) // _MEDIAN_SAMPLES)], axis=1)
-            robust = params.robust_layers or float(np.median(rng)) > params.robust_beyond_m
-            found = _two_layers(pts[sl], nrm[sl], mask, params, robust)
+            # the median normal and range of a few thousand of the region's points are its own
+            n_r, rng = _region_medians_kernel(
+                pts[sl], nrm[sl], mask, max(1, count // _MEDIAN_SAMPLES)
+            )
+            robust = params.robust_layers or rng > params.robust_beyond_m
+            found = _two_layers(pts[sl], n_r, mask, params, robust)
             if found is None:
                 continue
-            block = out[sl]
-            block[mask] = -1
-            layers, smooth = found
-            for layer in layers:
-                comp, k = ndimage.label(layer, structure=np.ones((3, 3)))
-                for c in range(1, k + 1):
-                    part = comp == c
-                    if part.sum() >= params.min_region_size:
-                        block[part] = next_id
-                        # examined again (offsets of its own) when the offsets at hand already
-                        # show a further step in it, or (robust_layers) when it is large: a wall
-                        # and the leaf in it can hide behind the step to a ceiling beyond them
-                        if (
-                            params.robust_layers and np.count_nonzero(part) >= _REEXAMINE_POINTS
-                        ) or _parts(smooth[part], params, robust) is not None:
-                            created.append(next_id)
-                        next_id += 1
-            out[sl] = block
+            t, smooth = found
+            # examined again (offsets of its own) when the offsets at hand already show a
+            # further step in it, or (robust_layers) when it is large: a wall and the leaf in
+            # it can hide behind the step to a ceiling beyond them
+            part, again = _layer_parts_kernel(
+                mask,
+                smooth,
+                t,
+                params.min_region_size,
+                params.layer_gap_m,
+                robust,
+                _REEXAMINE_POINTS if params.robust_layers else count + 1,
+            )
+            block[mask] = np.where(part[mask] >= 0, part[mask] + next_id, -1)
+            created.extend((next_id + np.flatnonzero(again)).tolist())
+            next_id += len(again)
             splits += 1
         todo = created
     return out, splits
 
 
+@njit(cache=True)
+def _region_medians_kernel(
+    block_pts: np.ndarray, block_nrm: np.ndarray, mask: np.ndarray, step: int
+) -> tuple[np.ndarray, float]:
+    """Median normal (3,) and median range (m) of every ``step``-th point of a region.
+
+    ``block_pts`` (h, w, 3) and ``block_nrm`` (h, w, 3) are an image block, ``mask`` (h, w)
+    the region in it; its points are taken in raster order. The medians are ``np.median``'s:
+    per axis, the normal's in the normals' dtype; the range as ``np.linalg.norm`` sums the
+    squares.
+    """
+    h, w = mask.shape
+    m = 0
+    for i in range(h):
+        for j in range(w):
+            m += mask[i, j]
+    k = (m + step - 1) // step
+    comps = np.empty((3, k), dtype=block_nrm.dtype)
+    rng = np.empty(k)
+    seen = 0
+    for i in range(h):
+        for j in range(w):
+            if not mask[i, j]:
+                continue
+            if seen % step == 0:
+                q = seen // step
+                for c in range(3):
+                    comps[c, q] = block_nrm[i, j, c]
+                x, y, z = block_pts[i, j, 0], block_pts[i, j, 1], block_pts[i, j, 2]
+                rng[q] = math.sqrt(x * x + y * y + z * z)
+            seen += 1
+    n_r = np.empty(3, dtype=block_nrm.dtype)
+    for c in range(3):
+        n_r[c] = _median(comps[c])
+    return n_r, _median(rng)
+
+
 def _two_layers(
     block_pts: np.ndarray,
-    block_nrm: np.ndarray,
+    n_r: np.ndarray,
     mask: np.ndarray,
     params: SegmentParams,
     robust: bool = False,
-) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray] | None:
-    """The near and far layer (masks) of the region ``mask`` in an image block, and the
-    smoothed offsets that parted them; None when its offsets do not part into two well
-    separated groups.
+) -> tuple[float, np.ndarray] | None:
+    """The threshold between the near and the far layer of the region ``mask`` (h, w) in an
+    image block of points ``block_pts`` (h, w, 3), on the smoothed offsets (h, w; m) that part
+    them, returned with it; None when its offsets do not part into two well separated groups.
+    The near layer is the region's points whose smoothed offset is at most the threshold.
 
-    Offsets are taken along the median of the points' normals, which both layers share (a
-    plane fitted to all the points tilts to pass between the layers). On quantized depth that
-    median can be off by half a degree, and over a wall 4 m wide it spreads the wall's own
-    offsets evenly over 4 cm, past a leaf recessed 4 cm behind it (and Otsu's threshold then
-    cuts the wall itself). With ``robust`` (``robust_layers``, or a region further than
-    ``robust_beyond_m``) the offsets along the median are smoothed
-    (:func:`_smoothed_offsets`), the points moved to them, and the plane that best holds
+    Offsets are taken along the median ``n_r`` (3,) of the points' normals, which both layers
+    share (a plane fitted to all the points tilts to pass between the layers). On quantized
+    depth that median can be off by half a degree, and over a wall 4 m wide it spreads the
+    wall's own offsets evenly over 4 cm, past a leaf recessed 4 cm behind it (and Otsu's
+    threshold then cuts the wall itself). With ``robust`` (``robust_layers``, or a region
+    further than ``robust_beyond_m``) the offsets along the median are smoothed
+    (:func:`_smoothed_offsets_kernel`), the points moved to them, and the plane that best holds
     those within half ``layer_gap_m`` (:func:`_dominant_normal`) gives the normal instead.
     """
-    inside = block_pts[mask]
-    # the median normal of a few thousand of the region's points is its median normal
-    n_r = np.median(block_nrm[mask][:: max(1, len(inside) // _MEDIAN_SAMPLES)], axis=0)
     n_r /= max(float(np.linalg.norm(n_r)), 1e-12)
-    centred = inside - inside.mean(axis=0)
-    den = np.maximum(ndimage.uniform_filter(mask.astype(np.float64), size=5, mode="constant"), 1e-9)
-    smooth = _smoothed_offsets(centred @ n_r, mask, den)
+    centred = _centred_kernel(block_pts, mask)
+    # the offsets are numpy's (BLAS's) products, as the region's plane is everywhere else
+    off = centred @ n_r
+    den = _window_counts_kernel(mask)
+    smooth = _smoothed_offsets_kernel(off, mask, den)
     if robust:
-        denoised = centred + (smooth[mask] - centred @ n_r)[:, None] * n_r
+        denoised = centred + (smooth[mask] - off)[:, None] * n_r
         n_d = _dominant_normal(denoised, n_r, 0.5 * params.layer_gap_m)
         if n_d is not None:
-            smooth = _smoothed_offsets(centred @ n_d, mask, den)
-    t = _parts(smooth[mask], params, robust)
-    if t is None:
+            smooth = _smoothed_offsets_kernel(centred @ n_d, mask, den)
+    t = _region_parts_kernel(smooth, mask, params.min_region_size, params.layer_gap_m, robust)
+    if math.isnan(t):
         return None
-    return (mask & (smooth <= t), mask & (smooth > t)), smooth
+    return t, smooth
 
 
-def _smoothed_offsets(off: np.ndarray, mask: np.ndarray, den: np.ndarray) -> np.ndarray:
-    """The offsets ``off`` of a region's points (M,) averaged over 5 x 5 windows of its grid
-    ``mask`` (``den`` the windows' point counts), as a grid, 0 off the region: a step stays,
-    noise goes."""
-    grid = np.zeros(mask.shape)
-    grid[mask] = off
-    return np.where(mask, ndimage.uniform_filter(grid, size=5, mode="constant") / den, 0.0)
+@njit(cache=True)
+def _centred_kernel(block_pts: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """The points (M, 3; m) of the region ``mask`` (h, w) in the block ``block_pts`` (h, w, 3),
+    in raster order, less their mean (summed in order, as numpy sums along the first axis)."""
+    h, w = mask.shape
+    m = 0
+    for i in range(h):
+        for j in range(w):
+            m += mask[i, j]
+    out = np.empty((m, 3))
+    q = 0
+    for i in range(h):
+        for j in range(w):
+            if mask[i, j]:
+                out[q] = block_pts[i, j]
+                q += 1
+    mean = np.zeros(3)
+    for q in range(m):
+        for c in range(3):
+            mean[c] += out[q, c]
+    for c in range(3):
+        mean[c] /= m
+    for q in range(m):
+        for c in range(3):
+            out[q, c] -= mean[c]
+    return out
+
+
+@njit(cache=True)
+def _region_parts_kernel(
+    smooth: np.ndarray, mask: np.ndarray, min_size: int, gap_m: float, robust: bool
+) -> float:
+    """:func:`_parts_kernel` of the smoothed offsets ``smooth`` (h, w; m) of the region ``mask``
+    (h, w), taken in raster order."""
+    h, w = mask.shape
+    vals = np.empty(h * w)
+    m = 0
+    for i in range(h):
+        for j in range(w):
+            if mask[i, j]:
+                vals[m] = smooth[i, j]
+                m += 1
+    return _parts_kernel(vals[:m], min_size, gap_m, robust)
+
+
+@njit(cache=True)
+def _box5_kernel(grid: np.ndarray) -> np.ndarray:
+    """``ndimage.uniform_filter(grid, size=5, mode="constant")`` of a float64 grid (h, w), bit
+    for bit: scipy's running sum along each line, zero-padded, divided by 5 at every step,
+    columns first, then rows."""
+    h, w = grid.shape
+    tmp = np.empty((h, w))
+    buf = np.zeros(max(h, w) + 4)  # two zeros either side of a line
+    for j in range(w):
+        for i in range(h):
+            buf[i + 2] = grid[i, j]
+        s = 0.0
+        for k in range(5):
+            s += buf[k]
+        tmp[0, j] = s / 5
+        for i in range(1, h):
+            s += buf[i + 4] - buf[i - 1]
+            tmp[i, j] = s / 5
+    buf[:] = 0.0
+    out = np.empty((h, w))
+    for i in range(h):
+        for j in range(w):
+            buf[j + 2] = tmp[i, j]
+        s = 0.0
+        for k in range(5):
+            s += buf[k]
+        out[i, 0] = s / 5
+        for j in range(1, w):
+            s += buf[j + 4] - buf[j - 1]
+            out[i, j] = s / 5
+    return out
+
+
+@njit(cache=True)
+def _window_counts_kernel(mask: np.ndarray) -> np.ndarray:
+    """Share (h, w) of each 5 x 5 window of the grid ``mask`` (h, w) in it, at least 1e-9."""
+    return np.maximum(_box5_kernel(mask.astype(np.float64)), 1e-9)
+
+
+@njit(cache=True)
+def _smoothed_offsets_kernel(off: np.ndarray, mask: np.ndarray, den: np.ndarray) -> np.ndarray:
+    """The offsets ``off`` (M,; m) of a region's points, in raster order, averaged over 5 x 5
+    windows of its grid ``mask`` (h, w), ``den`` (h, w) the share of each window in it
+    (:func:`_window_counts_kernel`), as a grid (h, w), 0 off the region: a step stays, noise
+    goes."""
+    h, w = mask.shape
+    grid = np.zeros((h, w))
+    q = 0
+    for i in range(h):
+        for j in range(w):
+            if mask[i, j]:
+                grid[i, j] = off[q]
+                q += 1
+    mean = _box5_kernel(grid)
+    for i in range(h):
+        for j in range(w):
+            mean[i, j] = mean[i, j] / den[i, j] if mask[i, j] else 0.0
+    return mean
+
+
+@njit(cache=True)
+def _pairwise_sum(a: np.ndarray) -> float:
+    """numpy's pairwise sum of float64 ``a`` (M,), as ``a.sum()`` adds a contiguous array: halves
+    (of whole multiples of 8) added recursively down to blocks of up to 128 values, each summed
+    in eight interleaved partial sums."""
+    # numpy recurses; a recursive function does not load from numba's cache, so the halves
+    # wait on a stack (post-order: left, right, then their sum)
+    node_lo = np.empty(192, dtype=np.int64)
+    node_n = np.empty(192, dtype=np.int64)
+    split = np.zeros(192, dtype=np.bool_)
+    sums = np.empty(96)
+    top, n_sums = 1, 0
+    node_lo[0], node_n[0] = 0, a.shape[0]
+    while top:
+        top -= 1
+        lo, n = node_lo[top], node_n[top]
+        if n <= 128:
+            sums[n_sums] = _block_sum(a, lo, n)
+            n_sums += 1
+        elif split[top]:
+            sums[n_sums - 2] += sums[n_sums - 1]
+            n_sums -= 1
+        else:
+            n2 = n // 2
+            n2 -= n2 % 8
+            split[top] = True
+            node_lo[top + 1], node_n[top + 1], split[top + 1] = lo + n2, n - n2, False
+            node_lo[top + 2], node_n[top + 2], split[top + 2] = lo, n2, False
+            top += 3
+    return sums[0]
+
+
+@njit(cache=True)
+def _block_sum(a: np.ndarray, lo: int, n: int) -> float:
+    """numpy's sum of ``a[lo:lo + n]``, n <= 128: in order below 8 values, else in eight
+    interleaved partial sums added pairwise, then the remainder in order."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r = a[lo : lo + 8].copy()
+    i = 8
+    while i < n - n % 8:
+        for k in range(8):
+            r[k] += a[lo + i + k]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _mean_var(a: np.ndarray) -> tuple[float, float]:
+    """``a.mean()`` and ``a.var()`` of float64 ``a`` (M,), M >= 1, bit for bit."""
+    n = a.shape[0]
+    mean = _pairwise_sum(a) / n
+    sq = np.empty(n)
+    for i in range(n):
+        d = a[i] - mean
+        sq[i] = d * d
+    return mean, _pairwise_sum(sq) / n
+
+
+@njit(cache=True)
+def _median(a: np.ndarray) -> float:
+    """``np.median`` of ``a`` (M,), M >= 1: the middle value, or the mean of the middle two
+    added in ``a``'s dtype."""
+    # selection, not a sort: numba's sort is many times slower than numpy's
+    k = a.shape[0]
+    part = np.partition(a, k // 2)
+    upper = part[k // 2]
+    return upper if k % 2 else (part[: k // 2].max() + upper) / 2
+
+
+@njit(cache=True)
+def _parts_kernel(vals: np.ndarray, min_size: int, gap_m: float, robust: bool) -> float:
+    """Otsu's threshold of smoothed offsets ``vals`` (M,; m) when it parts them into two groups
+    of ``min_size`` at least ``gap_m`` and ``_SPLIT_SEPARATION`` apart (Ashman's D; with
+    ``robust`` on medians, and spreads from median absolute deviations), else NaN."""
+    if vals.shape[0] < 2 * min_size:
+        return np.nan
+    t = _otsu_kernel(vals)
+    lo, hi = vals[vals <= t], vals[vals > t]
+    if lo.shape[0] < min_size or hi.shape[0] < min_size:
+        return np.nan
+    if robust:
+        # medians and median absolute deviations: a region also holds the jamb's and the
+        # floor's points round its edges, whose offsets spread between and beyond the layers
+        m_lo, m_hi = _median(lo), _median(hi)
+        s_lo = _MAD_TO_SIGMA * _median(np.abs(lo - m_lo))
+        s_hi = _MAD_TO_SIGMA * _median(np.abs(hi - m_hi))
+        gap = m_hi - m_lo
+        spread = math.sqrt((s_lo * s_lo + s_hi * s_hi) / 2) + 1e-12
+    else:
+        mean_lo, var_lo = _mean_var(lo)
+        mean_hi, var_hi = _mean_var(hi)
+        gap = mean_hi - mean_lo
+        spread = math.sqrt((var_lo + var_hi) / 2) + 1e-12
+    if gap < gap_m or gap / spread < _SPLIT_SEPARATION:
+        return np.nan
+    return t
+
+
+@njit(cache=True)
+def _layer_parts_kernel(
+    mask: np.ndarray,
+    smooth: np.ndarray,
+    t: float,
+    min_size: int,
+    gap_m: float,
+    robust: bool,
+    big: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The parts of the region ``mask`` (h, w) parted at the threshold ``t`` of its smoothed
+    offsets ``smooth`` (h, w; m): the image-connected (8-neighbour) patches of ``min_size``
+    points or more of its near layer (offset at most ``t``), then of its far layer, each layer's
+    in the order ``ndimage.label`` numbers them (of their first point in raster order).
+
+    Returns each point's part (h, w; -1 for none) and, per part, whether it is examined again:
+    it holds ``big`` points or more, or its own offsets part again (:func:`_parts_kernel` with
+    ``gap_m`` and ``robust``).
+    """
+    h, w = mask.shape
+    n = h * w
+    layer = np.full(n, -1, dtype=np.int64)
+    for i in range(h):
+        for j in range(w):
+            if mask[i, j]:
+                layer[i * w + j] = 0 if smooth[i, j] <= t else 1
+    parent = np.arange(n)
+    for i in range(h):
+        for j in range(w):
+            a = i * w + j
+            if layer[a] < 0:
+                continue
+            # the neighbours before it in raster order: left, and the three above
+            for di, dj in ((0, -1), (-1, -1), (-1, 0), (-1, 1)):
+                i2, j2 = i + di, j + dj
+                if 0 <= i2 and 0 <= j2 < w and layer[i2 * w + j2] == layer[a]:
+                    ra, rb = _find(parent, a), _find(parent, i2 * w + j2)
+                    if ra != rb:
+                        parent[max(ra, rb)] = min(ra, rb)
+    size = np.zeros(n, dtype=np.int64)
+    for a in range(n):
+        if layer[a] >= 0:
+            size[_find(parent, a)] += 1
+    part_of_root = np.full(n, -1, dtype=np.int64)
+    start = [0]  # part p's offsets are vals[start[p]:start[p + 1]]
+    for which in range(2):
+        for a in range(n):
+            # a root is its component's first point: the components come in raster order
+            if layer[a] == which and parent[a] == a and size[a] >= min_size:
+                part_of_root[a] = len(start) - 1
+                start.append(start[-1] + size[a])
+    n_parts = len(start) - 1
+    part = np.full((h, w), -1, dtype=np.int64)
+    vals = np.empty(start[-1])
+    fill = np.array(start[:-1])
+    for i in range(h):
+        for j in range(w):
+            a = i * w + j
+            if layer[a] >= 0:
+                p = part_of_root[_find(parent, a)]
+                part[i, j] = p
+                if p >= 0:
+                    vals[fill[p]] = smooth[i, j]
+                    fill[p] += 1
+    again = np.zeros(n_parts, dtype=np.bool_)
+    for p in range(n_parts):
+        again[p] = start[p + 1] - start[p] >= big or not math.isnan(
+            _parts_kernel(vals[start[p] : start[p + 1]], min_size, gap_m, robust)
+        )
+    return part, again
 
 
 def _dominant_normal(pts: np.ndarray, guess: np.ndarray, band: float) -> np.ndarray | None:
@@ -553,32 +909,6 @@ def _dominant_normal(pts: np.ndarray, guess: np.ndarray, band: float) -> np.ndar
         n = vecs[:, 0] if vecs[:, 0] @ guess >= 0 else -vecs[:, 0]
         off = -float(n @ c)
     return n
-
-
-def _parts(vals: np.ndarray, params: SegmentParams, robust: bool = False) -> float | None:
-    """Otsu's threshold of smoothed offsets ``vals`` when it parts them into two groups of
-    ``min_region_size`` at least ``layer_gap_m`` and ``_SPLIT_SEPARATION`` apart (Ashman's D;
-    with ``robust`` on medians, and spreads from median absolute deviations), else None."""
-    if len(vals) < 2 * params.min_region_size:
-        return None
-    t = _otsu(vals)
-    lo, hi = vals[vals <= t], vals[vals > t]
-    if len(lo) < params.min_region_size or len(hi) < params.min_region_size:
-        return None
-    if robust:
-        # medians and median absolute deviations: a region also holds the jamb's and the
-        # floor's points round its edges, whose offsets spread between and beyond the layers
-        m_lo, m_hi = float(np.median(lo)), float(np.median(hi))
-        s_lo = _MAD_TO_SIGMA * float(np.median(np.abs(lo - m_lo)))
-        s_hi = _MAD_TO_SIGMA * float(np.median(np.abs(hi - m_hi)))
-        gap = m_hi - m_lo
-        spread = math.sqrt((s_lo * s_lo + s_hi * s_hi) / 2) + 1e-12
-    else:
-        gap = float(hi.mean() - lo.mean())
-        spread = math.sqrt((lo.var() + hi.var()) / 2) + 1e-12
-    if gap < params.layer_gap_m or gap / spread < _SPLIT_SEPARATION:
-        return None
-    return t
 
 
 class _UnionFind:
@@ -625,23 +955,89 @@ def _merge(
 
 def _grid_touching_pairs(labels: np.ndarray) -> np.ndarray:
     """Pairs of region ids that touch, across a band of unsegmented pixels up to a few wide."""
-    dist, (ii, jj) = ndimage.distance_transform_edt(labels < 0, return_indices=True)
-    pairs = _touching_kernel(np.ascontiguousarray(labels), dist, ii, jj, float(_MERGE_REACH_PX))
+    pairs = _touching_kernel(np.ascontiguousarray(labels), _MERGE_REACH_PX)
     return pairs.astype(labels.dtype)
 
 
 @njit(cache=True)
-def _touching_kernel(
-    labels: np.ndarray, dist: np.ndarray, ii: np.ndarray, jj: np.ndarray, reach: float
-) -> np.ndarray:
+def _nearest_labelled_kernel(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column (h, w) of each pixel's nearest labelled (>= 0) pixel of ``labels`` (h, w),
+    as ``ndimage.distance_transform_edt(labels < 0, return_indices=True)`` picks it among equally
+    near ones; row -1 everywhere when no pixel is labelled.
+
+    Maurer, Qi and Raghavan's linear-time transform, as scipy runs it: the nearest labelled
+    pixel of each column (the upper of two as near), then along each row the lower envelope of
+    those columns' distance parabolas. The distances compared are small integers, exact.
+    """
+    h, w = labels.shape
+    row = np.full((h, w), -1, dtype=np.int64)
+    col = np.zeros((h, w), dtype=np.int64)
+    g = np.empty(max(h, w), dtype=np.int64)
+    for j in range(w):
+        m = 0
+        for i in range(h):
+            if labels[i, j] >= 0:
+                g[m] = i
+                m += 1
+        if m == 0:
+            continue
+        k = 0
+        for i in range(h):
+            d1 = (g[k] - i) * (g[k] - i)
+            while k < m - 1 and not d1 <= (g[k + 1] - i) * (g[k + 1] - i):
+                k += 1
+                d1 = (g[k] - i) * (g[k] - i)
+            row[i, j], col[i, j] = g[k], j
+    fr = np.empty(w, dtype=np.int64)
+    fc = np.empty(w, dtype=np.int64)
+    for i in range(h):
+        for j in range(w):
+            fr[j], fc[j] = row[i, j], col[i, j]
+        top = -1
+        for j in range(w):
+            if fr[j] < 0:
+                continue
+            wr = (fr[j] - i) * (fr[j] - i)
+            while top >= 1:
+                v, u = g[top], g[top - 1]
+                a = fc[v] - fc[u]
+                b = fc[j] - fc[v]
+                c = a + b
+                ur = (fr[u] - i) * (fr[u] - i)
+                vr = (fr[v] - i) * (fr[v] - i)
+                if c * vr - b * ur - a * wr - a * b * c <= 0:
+                    break
+                top -= 1
+            top += 1
+            g[top] = j
+        if top < 0:
+            continue
+        k = 0
+        for j in range(w):
+            d1 = (fr[g[k]] - i) ** 2 + (fc[g[k]] - j) ** 2
+            while k < top:
+                d2 = (fr[g[k + 1]] - i) ** 2 + (fc[g[k + 1]] - j) ** 2
+                if d1 <= d2:
+                    break
+                d1 = d2
+                k += 1
+            row[i, j], col[i, j] = fr[g[k]], fc[g[k]]
+    return row, col
+
+
+@njit(cache=True)
+def _touching_kernel(labels: np.ndarray, reach: int) -> np.ndarray:
     """Sorted unique (P, 2) pairs ``a < b`` of labels that meet between 4-neighbours once each
-    unlabelled pixel within ``reach`` takes its nearest labelled pixel's label."""
+    unlabelled pixel within ``reach`` pixels (Euclidean) takes its nearest labelled pixel's
+    label (:func:`_nearest_labelled_kernel`)."""
+    ii, jj = _nearest_labelled_kernel(labels)
     h, w = labels.shape
     near = np.full((h, w), -1, dtype=np.int64)
     top = -1
     for i in range(h):
         for j in range(w):
-            if dist[i, j] <= reach:
+            di, dj = ii[i, j] - i, jj[i, j] - j
+            if ii[i, j] >= 0 and di * di + dj * dj <= reach * reach:
                 near[i, j] = labels[ii[i, j], jj[i, j]]
                 top = max(top, near[i, j])
     touch = np.zeros((top + 1, top + 1), dtype=np.bool_)
@@ -768,9 +1164,7 @@ def segment_planes(normals: NormalsResult, params: SegmentParams) -> SegmentResu
             labels, n_merged = _merge(pts, labels, _grid_touching_pairs(labels), params)
             labels, _ = _relabel(labels, params.min_region_size)
         if params.facing_layers:
-            labels, n_layers = _facing_layers_grid(
-                normals.points.astype(np.float64), labels, valid, params
-            )
+            labels, n_layers = _facing_layers_grid(normals.points, labels, valid, params)
             if params.merge_coplanar and n_layers:
                 # a layer gathered from the left-over points may continue a region beside it
                 # (the leaf's strip above and below a band the normals blended)

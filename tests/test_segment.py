@@ -411,3 +411,21 @@ def test_a_wide_wall_whose_normals_are_off_is_not_cut_in_two_with_robust_layers(
     near = SegmentParams(robust_beyond_m=20.0)
     _, splits = _split_layers_grid(pts, nrm, np.zeros(pts.shape[:2], int), near)
     assert splits == 1  # along the median alone (the default within 3.5 m): cut in two
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.sampled_from([0.002, 0.02, 0.2, 0.7]))
+def test_nearest_labelled_pixel_is_scipys_feature_transform(seed: int, share: float) -> None:
+    from scipy import ndimage
+
+    from rbcdd.segment import _nearest_labelled_kernel
+
+    rng = np.random.default_rng(seed)
+    h, w = (int(v) for v in rng.integers(1, 50, 2))
+    labels = np.where(rng.random((h, w)) < share, rng.integers(0, 4, (h, w)), -1)
+    labels[0, 0] = max(labels[0, 0], 0)  # at least one labelled pixel
+    _, (ii, jj) = ndimage.distance_transform_edt(labels < 0, return_indices=True)
+    rows, cols = _nearest_labelled_kernel(labels)
+    # the same pixel among equally near ones (ties are common on a grid)
+    np.testing.assert_array_equal(rows, ii)
+    np.testing.assert_array_equal(cols, jj)
