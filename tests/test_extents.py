@@ -1,4 +1,5 @@
-"""Tests of rbcdd.extents: box sizes, the heading error the method's AABB suffers, clipping."""
+"""Tests of rbcdd.extents and its rbcdd.clipping: box sizes, the heading error the method's AABB
+suffers, which sides are clipped and by what."""
 
 from __future__ import annotations
 
@@ -12,17 +13,19 @@ from hypothesis import strategies as st
 from scenes import Rect, heading_towards, render, robot_at, wall_with_door
 from scipy.spatial import ConvexHull, QhullError
 
-from rbcdd.extents import (
-    _band_seen_through,
-    _cross,
+from rbcdd.clipping import (
     _dot3,
     _edge_flags,
-    _fill,
-    _fill_kernel,
-    _min_area_kernel,
     _nanmedian,
     _neighbour_flags_kernel,
     _norm3,
+)
+from rbcdd.extents import (
+    _band_seen_through,
+    _cross,
+    _fill,
+    _fill_kernel,
+    _min_area_kernel,
     box_of,
     hull_candidates,
     min_area_rect,
@@ -152,14 +155,14 @@ def _shadowed_leaf(shadow_m: float) -> object:
 def test_a_shadow_beside_the_jamb_is_still_an_occluded_edge(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    from rbcdd import extents
+    from rbcdd import clipping
 
     e = _shadowed_leaf(0.03)
     assert e.clipped["left"] and e.clip_reason["left"] == "occluded"  # type: ignore[attr-defined]
     # the occluder is the jamb's edge on the wall face, a frame's depth (0.1 m) in front
     assert e.occluder_depth["left"] == pytest.approx(0.1, abs=0.03)  # type: ignore[attr-defined]
     # without looking across the shadow the same edge reads as missing data
-    monkeypatch.setattr(extents, "_SHADOW_PX", 0)
+    monkeypatch.setattr(clipping, "_SHADOW_PX", 0)
     e = _shadowed_leaf(0.03)
     assert e.clip_reason["left"] == "missing"  # type: ignore[attr-defined]
 
@@ -168,7 +171,7 @@ def _shadow_row(occluder_x: float, gap_px: int) -> float | None:
     """One image row: an occluder face at ``occluder_x`` on the first 10 pixels, then
     ``gap_px`` pixels with no return, then a leaf at x = 3 m: how far in front of the leaf
     the occluder across the gap stands, or None when its edge is not taken as occluded."""
-    from rbcdd.extents import _shadow_occluders
+    from rbcdd.clipping import _shadow_occluders
 
     angle = 3.0 / 525.0  # one decimated pixel of the Kinect
     w = 10 + gap_px + 10

@@ -1,0 +1,671 @@
+"""Layers within the segment stage's regions (:mod:`rbcdd.segment` calls them).
+
+A region grown by the per-pixel criterion can hold two parallel layers: a door leaf recessed
+behind its wall, which depth noise joined to it. :func:`split_layers_grid` splits such a region
+where the offsets of its points along their median normal fall into two groups far enough
+apart (Otsu's threshold and Ashman's D on the smoothed offsets), a few times over.
+:func:`facing_layers_grid` gathers the obliquely seen points no region took into layers of
+constant depth along the aligned x axis (a wall seen nearly edge-on, whose normals are too noisy
+to grow). The kernels reproduce numpy's and scipy's arithmetic bit for bit (pairwise sums,
+exact medians, the 5 x 5 box filter's running sums), so the regions are those the numpy code
+gave.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from scipy import ndimage
+
+from rbcdd.params import SegmentParams
+
+_FACING_TOL_M = 0.005  # added to the projected edge tolerance of a facing layer
+_FACING_PROMINENCE = 1.5  # a layer's points within t/2 of its x, per shoulder point t/2-1.5t off
+_FACING_BIN_M = 0.005  # histogram bin of the left-over points' x
+_FACING_MAX_LAYERS = 12  # peaks examined
+_FACING_MIN_OBLIQUE_DEG = 55.0  # least angle of a ray from the x axis for a facing layer
+_SPLIT_SEPARATION = 3.0  # Ashman's D between the two layers' smoothed offsets
+_MAD_TO_SIGMA = 1.4826  # a normal distribution's standard deviation per MAD
+_MEDIAN_SAMPLES = 2000
+_MAX_SPLIT_DEPTH = 3  # a region is parted at most this many times over (up to 8 layers)
+_NORMAL_REFITS = 2  # least-squares refits of a region's dominant layer
+_LAYER_COS = math.cos(math.radians(20.0))  # a dominant layer lies this near the median normal
+_LAYER_HYPOTHESES = 32  # planes through three points tried for a region's dominant layer
+_LAYER_SAMPLES = 500  # points each of them is scored on
+_REEXAMINE_POINTS = 5000  # a part this large is examined for layers again in any case
+_REFIT_POINTS = 4000  # points a dominant layer's plane is refitted to
+
+
+@njit(cache=True)
+def find_root(parent: np.ndarray, i: int) -> int:
+    """The root of ``i`` in the union-find forest ``parent`` (halving the path on the way)."""
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+def _otsu(values: np.ndarray) -> float:
+    """Otsu's threshold of finite ``values`` (M,) on a 64-bin histogram (a bin's upper edge).
+
+    The histogram is ``np.histogram(values, bins=64)``'s, bin for bin (see :func:`_otsu_kernel`).
+    """
+    return float(_otsu_kernel(np.ascontiguousarray(values, dtype=np.float64)))
+
+
+@njit(cache=True)
+def _otsu_kernel(values: np.ndarray) -> float:
+    """:func:`_otsu` of float64 ``values`` (M,), M >= 1.
+
+    The 65 bin edges are ``np.linspace``'s (start plus k steps, the last edge the maximum) over
+    the values' range, widened by 0.5 either way when it is empty as ``np.histogram`` widens it;
+    a value's bin is ``np.histogram``'s, corrected within an ulp of an edge.
+    """
+    lo, hi = values[0], values[0]
+    for x in values:
+        lo, hi = min(lo, x), max(hi, x)
+    if lo == hi:
+        lo, hi = lo - 0.5, hi + 0.5
+    nb = 64
+    edges = np.empty(nb + 1)
+    step = (hi - lo) / nb
+    for k in range(nb):
+        # as np.linspace scales when the step underflows to zero
+        edges[k] = (k * step if step != 0.0 else k / nb * (hi - lo)) + lo
+    edges[nb] = hi
+    first, last = edges[0], edges[nb]
+    hist = np.zeros(nb, dtype=np.int64)
+    for x in values:
+        if not (first <= x <= last):
+            continue
+        # np.histogram's bin of x: scaled, then corrected within an ulp of an edge
+        k = int((x - first) / (last - first) * nb)
+        if k == nb:
+            k -= 1
+        if x < edges[k]:
+            k -= 1
+        if x >= edges[k + 1] and k != nb - 1:
+            k += 1
+        hist[k] += 1
+    w_total = hist.sum()
+    m_total = 0.0
+    for k in range(nb):
+        m_total += hist[k] * ((edges[k] + edges[k + 1]) / 2)
+    best, best_k = -np.inf, 0
+    w0, m0 = 0, 0.0
+    for k in range(nb - 1):
+        w0 += hist[k]
+        m0 += hist[k] * ((edges[k] + edges[k + 1]) / 2)
+        w1 = w_total - w0
+        between = w0 * w1 * (m0 / w0 - (m_total - m0) / w1) ** 2 if w0 > 0 and w1 > 0 else -1.0
+        if between > best:
+            best, best_k = between, k
+    return edges[best_k + 1]
+
+
+def facing_layers_grid(
+    pts: np.ndarray, labels: np.ndarray, valid: np.ndarray, params: SegmentParams
+) -> tuple[np.ndarray, int]:
+    """Gather the points no region took into layers of constant x (aligned frame).
+
+    Seen along a wall, 60-80 degrees off its normal, the normal window spans the leaf, the jamb
+    and the wall and blends them, so region growing on normals leaves a narrow strip of leaf
+    (or the far stretch of wall) out. In the aligned frame both face the robot: their points
+    share an x however noisy their normals, since the depth noise along such oblique rays moves
+    x by only the ray's x component of it. So the x of the left-over points whose rays are at
+    least ``_FACING_MIN_OBLIQUE_DEG`` off the x axis is histogrammed;
+    from the highest peak down, the points within their own tolerance of it (the edge
+    tolerance t projected on x, plus ``_FACING_TOL_M``) that form an image-connected patch of
+    ``min_region_size`` points become a region, when the peak stands out: within t/2 of it
+    there are at least ``_FACING_PROMINENCE`` times as many points as from t/2 to 1.5 t off
+    it (three times the density). A surface whose x runs through a range (a jamb, a slanted
+    board) fills the shoulders as densely as the peak and makes no layer.
+
+    Returns the labels with the new regions numbered after the existing ones, and how many.
+    """
+    idx, xp, tp = _left_over_kernel(
+        pts,
+        labels,
+        valid,
+        params.edge_base_m,
+        params.edge_quad,
+        math.cos(math.radians(_FACING_MIN_OBLIQUE_DEG)),
+    )
+    if len(idx) < params.min_region_size:
+        return labels, 0
+    w = labels.shape[1]
+    # every left-over point, spent or not, is what a peak's prominence is judged against
+    unspent = np.ones(len(idx), dtype=bool)
+    out = labels.copy()
+    flat_out = out.ravel()
+    next_id = int(out.max()) + 1
+    added = 0
+    for _ in range(_FACING_MAX_LAYERS):
+        xs = xp[unspent]
+        if len(xs) < params.min_region_size:
+            break
+        bins = np.arange(xs.min(), xs.max() + 2 * _FACING_BIN_M, _FACING_BIN_M)
+        hist, edges = np.histogram(xs, bins=bins)
+        hist = np.convolve(hist, np.ones(3), mode="same")
+        k = int(np.argmax(hist))
+        if hist[k] < params.min_region_size:
+            break
+        peak = float(edges[k] + _FACING_BIN_M / 2)
+        dist = np.abs(xp - peak)
+        near = unspent & (dist < tp)
+        unspent &= ~near  # whatever happens, this peak is spent
+        # a layer stands out of its surroundings in x; a surface whose x runs through a range
+        # fills the shoulders beside the peak as densely as the peak itself
+        t = float(np.median(tp[near])) if near.any() else _FACING_TOL_M
+        core = int((dist < 0.5 * t).sum())
+        shoulder = int(((dist >= 0.5 * t) & (dist < 1.5 * t)).sum())
+        if core < _FACING_PROMINENCE * shoulder or near.sum() < params.min_region_size:
+            continue
+        rr, cc = np.divmod(idx[near], w)
+        r0, c0 = int(rr.min()), int(cc.min())
+        crop = np.zeros((int(rr.max()) - r0 + 1, int(cc.max()) - c0 + 1), dtype=bool)
+        crop[rr - r0, cc - c0] = True
+        comp, _ = ndimage.label(crop, structure=np.ones((3, 3)))
+        lab = comp[rr - r0, cc - c0]
+        counts = np.bincount(lab)
+        for c in np.flatnonzero(counts >= params.min_region_size):
+            if c == 0:
+                continue
+            flat_out[idx[near][lab == c]] = next_id
+            next_id += 1
+            added += 1
+    return out, added
+
+
+@njit(cache=True)
+def _left_over_kernel(
+    pts: np.ndarray,
+    labels: np.ndarray,
+    valid: np.ndarray,
+    edge_base_m: float,
+    edge_quad: float,
+    max_along: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The valid points (h, w, 3; m) no region of ``labels`` (h, w) took whose ray's cosine from
+    the x axis is under ``max_along``: their flat pixel indices (M,, ascending), x (M,; m) and
+    tolerance in x (M,; m), the edge tolerance (:func:`edge_tolerance`) projected on x plus
+    ``_FACING_TOL_M``, in float64 as numpy computes them."""
+    h, w = labels.shape
+    idx = np.empty(h * w, dtype=np.int64)
+    xp = np.empty(h * w)
+    tp = np.empty(h * w)
+    m = 0
+    for i in range(h):
+        for j in range(w):
+            if not (valid[i, j] and labels[i, j] < 0):
+                continue
+            x, y, z = np.float64(pts[i, j, 0]), np.float64(pts[i, j, 1]), np.float64(pts[i, j, 2])
+            rng = math.sqrt(x * x + y * y + z * z)
+            along = abs(x) / rng if rng != 0.0 else np.nan  # cosine of the ray's angle from x
+            # only where the view is oblique enough to blend normals; elsewhere what region
+            # growing left out (clutter, edges, steps) it left out for a reason
+            if along < max_along:
+                idx[m], xp[m] = i * w + j, x
+                tp[m] = (edge_base_m + edge_quad * rng * rng) * along + _FACING_TOL_M
+                m += 1
+    return idx[:m], xp[:m], tp[:m]
+
+
+def split_layers_grid(
+    pts: np.ndarray, nrm: np.ndarray, labels: np.ndarray, params: SegmentParams
+) -> tuple[np.ndarray, int]:
+    """Split grid regions that hold parallel layers at least ``layer_gap_m`` apart.
+
+    Offsets are taken along the median of the region's point normals: both layers share it,
+    while a plane fitted to the points tilts to pass between the layers. A region can hold
+    more than two layers (a wall, the leaf recessed in it, and a strip of something else that
+    leaked in, the ceiling beyond a corner the normals rounded), and one threshold parts only
+    two: each part that still shows a step (and with ``robust_layers`` each large part) is
+    examined again, up to ``_MAX_SPLIT_DEPTH`` times.
+    """
+    n = int(labels.max()) + 1
+    if n <= 0:
+        return labels, 0
+    out = labels.copy()
+    next_id = n
+    splits = 0
+    todo = list(range(n))
+    for _ in range(_MAX_SPLIT_DEPTH):
+        if not todo:
+            break
+        objects = ndimage.find_objects(out + 1)
+        created: list[int] = []
+        for r in todo:
+            sl = objects[r] if r < len(objects) else None
+            if sl is None:
+                continue
+            block = out[sl]
+            mask = block == r
+            count = int(np.count_nonzero(mask))
+            if count < 2 * params.min_region_size:
+                continue
+            # the median normal and range of a few thousand of the region's points are its own
+            n_r, rng = _region_medians_kernel(
+                pts[sl], nrm[sl], mask, max(1, count // _MEDIAN_SAMPLES)
+            )
+            robust = params.robust_layers or rng > params.robust_beyond_m
+            found = _two_layers(pts[sl], n_r, mask, params, robust)
+            if found is None:
+                continue
+            t, smooth = found
+            # examined again (offsets of its own) when the offsets at hand already show a
+            # further step in it, or (robust_layers) when it is large: a wall and the leaf in
+            # it can hide behind the step to a ceiling beyond them
+            part, again = _layer_parts_kernel(
+                mask,
+                smooth,
+                t,
+                params.min_region_size,
+                params.layer_gap_m,
+                robust,
+                _REEXAMINE_POINTS if params.robust_layers else count + 1,
+            )
+            block[mask] = np.where(part[mask] >= 0, part[mask] + next_id, -1)
+            created.extend((next_id + np.flatnonzero(again)).tolist())
+            next_id += len(again)
+            splits += 1
+        todo = created
+    return out, splits
+
+
+@njit(cache=True)
+def _region_medians_kernel(
+    block_pts: np.ndarray, block_nrm: np.ndarray, mask: np.ndarray, step: int
+) -> tuple[np.ndarray, float]:
+    """Median normal (3,) and median range (m) of every ``step``-th point of a region.
+
+    ``block_pts`` (h, w, 3) and ``block_nrm`` (h, w, 3) are an image block, ``mask`` (h, w)
+    the region in it; its points are taken in raster order. The medians are ``np.median``'s:
+    per axis, the normal's in the normals' dtype; the range as ``np.linalg.norm`` sums the
+    squares.
+    """
+    h, w = mask.shape
+    m = 0
+    for i in range(h):
+        for j in range(w):
+            m += mask[i, j]
+    k = (m + step - 1) // step
+    comps = np.empty((3, k), dtype=block_nrm.dtype)
+    rng = np.empty(k)
+    seen = 0
+    for i in range(h):
+        for j in range(w):
+            if not mask[i, j]:
+                continue
+            if seen % step == 0:
+                q = seen // step
+                for c in range(3):
+                    comps[c, q] = block_nrm[i, j, c]
+                x, y, z = block_pts[i, j, 0], block_pts[i, j, 1], block_pts[i, j, 2]
+                rng[q] = math.sqrt(x * x + y * y + z * z)
+            seen += 1
+    n_r = np.empty(3, dtype=block_nrm.dtype)
+    for c in range(3):
+        n_r[c] = _median(comps[c])
+    return n_r, _median(rng)
+
+
+def _two_layers(
+    block_pts: np.ndarray,
+    n_r: np.ndarray,
+    mask: np.ndarray,
+    params: SegmentParams,
+    robust: bool = False,
+) -> tuple[float, np.ndarray] | None:
+    """The threshold between the near and the far layer of the region ``mask`` (h, w) in an
+    image block of points ``block_pts`` (h, w, 3), on the smoothed offsets (h, w; m) that part
+    them, returned with it; None when its offsets do not part into two well separated groups.
+    The near layer is the region's points whose smoothed offset is at most the threshold.
+
+    Offsets are taken along the median ``n_r`` (3,) of the points' normals, which both layers
+    share (a plane fitted to all the points tilts to pass between the layers). On quantized
+    depth that median can be off by half a degree, and over a wall 4 m wide it spreads the
+    wall's own offsets evenly over 4 cm, past a leaf recessed 4 cm behind it (and Otsu's
+    threshold then cuts the wall itself). With ``robust`` (``robust_layers``, or a region
+    further than ``robust_beyond_m``) the offsets along the median are smoothed
+    (:func:`_smoothed_offsets_kernel`), the points moved to them, and the plane that best holds
+    those within half ``layer_gap_m`` (:func:`_dominant_normal`) gives the normal instead.
+    """
+    n_r /= max(float(np.linalg.norm(n_r)), 1e-12)
+    centred = _centred_kernel(block_pts, mask)
+    # the offsets are numpy's (BLAS's) products, as the region's plane is everywhere else
+    off = centred @ n_r
+    den = _window_counts_kernel(mask)
+    smooth = _smoothed_offsets_kernel(off, mask, den)
+    if robust:
+        denoised = centred + (smooth[mask] - off)[:, None] * n_r
+        n_d = _dominant_normal(denoised, n_r, 0.5 * params.layer_gap_m)
+        if n_d is not None:
+            smooth = _smoothed_offsets_kernel(centred @ n_d, mask, den)
+    t = _region_parts_kernel(smooth, mask, params.min_region_size, params.layer_gap_m, robust)
+    if math.isnan(t):
+        return None
+    return t, smooth
+
+
+@njit(cache=True)
+def _centred_kernel(block_pts: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """The points (M, 3; m) of the region ``mask`` (h, w) in the block ``block_pts`` (h, w, 3),
+    in raster order, less their mean (summed in order, as numpy sums along the first axis)."""
+    h, w = mask.shape
+    m = 0
+    for i in range(h):
+        for j in range(w):
+            m += mask[i, j]
+    out = np.empty((m, 3))
+    q = 0
+    for i in range(h):
+        for j in range(w):
+            if mask[i, j]:
+                out[q] = block_pts[i, j]
+                q += 1
+    mean = np.zeros(3)
+    for q in range(m):
+        for c in range(3):
+            mean[c] += out[q, c]
+    for c in range(3):
+        mean[c] /= m
+    for q in range(m):
+        for c in range(3):
+            out[q, c] -= mean[c]
+    return out
+
+
+@njit(cache=True)
+def _region_parts_kernel(
+    smooth: np.ndarray, mask: np.ndarray, min_size: int, gap_m: float, robust: bool
+) -> float:
+    """:func:`_parts_kernel` of the smoothed offsets ``smooth`` (h, w; m) of the region ``mask``
+    (h, w), taken in raster order."""
+    h, w = mask.shape
+    vals = np.empty(h * w)
+    m = 0
+    for i in range(h):
+        for j in range(w):
+            if mask[i, j]:
+                vals[m] = smooth[i, j]
+                m += 1
+    return _parts_kernel(vals[:m], min_size, gap_m, robust)
+
+
+@njit(cache=True)
+def _box5_kernel(grid: np.ndarray) -> np.ndarray:
+    """``ndimage.uniform_filter(grid, size=5, mode="constant")`` of a float64 grid (h, w), bit
+    for bit: scipy's running sum along each line, zero-padded, divided by 5 at every step,
+    columns first, then rows."""
+    h, w = grid.shape
+    tmp = np.empty((h, w))
+    buf = np.zeros(max(h, w) + 4)  # two zeros either side of a line
+    for j in range(w):
+        for i in range(h):
+            buf[i + 2] = grid[i, j]
+        s = 0.0
+        for k in range(5):
+            s += buf[k]
+        tmp[0, j] = s / 5
+        for i in range(1, h):
+            s += buf[i + 4] - buf[i - 1]
+            tmp[i, j] = s / 5
+    buf[:] = 0.0
+    out = np.empty((h, w))
+    for i in range(h):
+        for j in range(w):
+            buf[j + 2] = tmp[i, j]
+        s = 0.0
+        for k in range(5):
+            s += buf[k]
+        out[i, 0] = s / 5
+        for j in range(1, w):
+            s += buf[j + 4] - buf[j - 1]
+            out[i, j] = s / 5
+    return out
+
+
+@njit(cache=True)
+def _window_counts_kernel(mask: np.ndarray) -> np.ndarray:
+    """Share (h, w) of each 5 x 5 window of the grid ``mask`` (h, w) in it, at least 1e-9."""
+    return np.maximum(_box5_kernel(mask.astype(np.float64)), 1e-9)
+
+
+@njit(cache=True)
+def _smoothed_offsets_kernel(off: np.ndarray, mask: np.ndarray, den: np.ndarray) -> np.ndarray:
+    """The offsets ``off`` (M,; m) of a region's points, in raster order, averaged over 5 x 5
+    windows of its grid ``mask`` (h, w), ``den`` (h, w) the share of each window in it
+    (:func:`_window_counts_kernel`), as a grid (h, w), 0 off the region: a step stays, noise
+    goes."""
+    h, w = mask.shape
+    grid = np.zeros((h, w))
+    q = 0
+    for i in range(h):
+        for j in range(w):
+            if mask[i, j]:
+                grid[i, j] = off[q]
+                q += 1
+    mean = _box5_kernel(grid)
+    for i in range(h):
+        for j in range(w):
+            mean[i, j] = mean[i, j] / den[i, j] if mask[i, j] else 0.0
+    return mean
+
+
+@njit(cache=True)
+def _pairwise_sum(a: np.ndarray) -> float:
+    """numpy's pairwise sum of float64 ``a`` (M,), as ``a.sum()`` adds a contiguous array: halves
+    (of whole multiples of 8) added recursively down to blocks of up to 128 values, each summed
+    in eight interleaved partial sums."""
+    # numpy recurses; a recursive function does not load from numba's cache, so the halves
+    # wait on a stack (post-order: left, right, then their sum)
+    node_lo = np.empty(192, dtype=np.int64)
+    node_n = np.empty(192, dtype=np.int64)
+    split = np.zeros(192, dtype=np.bool_)
+    sums = np.empty(96)
+    top, n_sums = 1, 0
+    node_lo[0], node_n[0] = 0, a.shape[0]
+    while top:
+        top -= 1
+        lo, n = node_lo[top], node_n[top]
+        if n <= 128:
+            sums[n_sums] = _block_sum(a, lo, n)
+            n_sums += 1
+        elif split[top]:
+            sums[n_sums - 2] += sums[n_sums - 1]
+            n_sums -= 1
+        else:
+            n2 = n // 2
+            n2 -= n2 % 8
+            split[top] = True
+            node_lo[top + 1], node_n[top + 1], split[top + 1] = lo + n2, n - n2, False
+            node_lo[top + 2], node_n[top + 2], split[top + 2] = lo, n2, False
+            top += 3
+    return sums[0]
+
+
+@njit(cache=True)
+def _block_sum(a: np.ndarray, lo: int, n: int) -> float:
+    """numpy's sum of ``a[lo:lo + n]``, n <= 128: in order below 8 values, else in eight
+    interleaved partial sums added pairwise, then the remainder in order."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r = a[lo : lo + 8].copy()
+    i = 8
+    while i < n - n % 8:
+        for k in range(8):
+            r[k] += a[lo + i + k]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _mean_var(a: np.ndarray) -> tuple[float, float]:
+    """``a.mean()`` and ``a.var()`` of float64 ``a`` (M,), M >= 1, bit for bit."""
+    n = a.shape[0]
+    mean = _pairwise_sum(a) / n
+    sq = np.empty(n)
+    for i in range(n):
+        d = a[i] - mean
+        sq[i] = d * d
+    return mean, _pairwise_sum(sq) / n
+
+
+@njit(cache=True)
+def _median(a: np.ndarray) -> float:
+    """``np.median`` of ``a`` (M,), M >= 1: the middle value, or the mean of the middle two
+    added in ``a``'s dtype."""
+    # selection, not a sort: numba's sort is many times slower than numpy's
+    k = a.shape[0]
+    part = np.partition(a, k // 2)
+    upper = part[k // 2]
+    return upper if k % 2 else (part[: k // 2].max() + upper) / 2
+
+
+@njit(cache=True)
+def _parts_kernel(vals: np.ndarray, min_size: int, gap_m: float, robust: bool) -> float:
+    """Otsu's threshold of smoothed offsets ``vals`` (M,; m) when it parts them into two groups
+    of ``min_size`` at least ``gap_m`` and ``_SPLIT_SEPARATION`` apart (Ashman's D; with
+    ``robust`` on medians, and spreads from median absolute deviations), else NaN."""
+    if vals.shape[0] < 2 * min_size:
+        return np.nan
+    t = _otsu_kernel(vals)
+    lo, hi = vals[vals <= t], vals[vals > t]
+    if lo.shape[0] < min_size or hi.shape[0] < min_size:
+        return np.nan
+    if robust:
+        # medians and median absolute deviations: a region also holds the jamb's and the
+        # floor's points round its edges, whose offsets spread between and beyond the layers
+        m_lo, m_hi = _median(lo), _median(hi)
+        s_lo = _MAD_TO_SIGMA * _median(np.abs(lo - m_lo))
+        s_hi = _MAD_TO_SIGMA * _median(np.abs(hi - m_hi))
+        gap = m_hi - m_lo
+        spread = math.sqrt((s_lo * s_lo + s_hi * s_hi) / 2) + 1e-12
+    else:
+        mean_lo, var_lo = _mean_var(lo)
+        mean_hi, var_hi = _mean_var(hi)
+        gap = mean_hi - mean_lo
+        spread = math.sqrt((var_lo + var_hi) / 2) + 1e-12
+    if gap < gap_m or gap / spread < _SPLIT_SEPARATION:
+        return np.nan
+    return t
+
+
+@njit(cache=True)
+def _layer_parts_kernel(
+    mask: np.ndarray,
+    smooth: np.ndarray,
+    t: float,
+    min_size: int,
+    gap_m: float,
+    robust: bool,
+    big: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The parts of the region ``mask`` (h, w) parted at the threshold ``t`` of its smoothed
+    offsets ``smooth`` (h, w; m): the image-connected (8-neighbour) patches of ``min_size``
+    points or more of its near layer (offset at most ``t``), then of its far layer, each layer's
+    in the order ``ndimage.label`` numbers them (of their first point in raster order).
+
+    Returns each point's part (h, w; -1 for none) and, per part, whether it is examined again:
+    it holds ``big`` points or more, or its own offsets part again (:func:`_parts_kernel` with
+    ``gap_m`` and ``robust``).
+    """
+    h, w = mask.shape
+    n = h * w
+    layer = np.full(n, -1, dtype=np.int64)
+    for i in range(h):
+        for j in range(w):
+            if mask[i, j]:
+                layer[i * w + j] = 0 if smooth[i, j] <= t else 1
+    parent = np.arange(n)
+    for i in range(h):
+        for j in range(w):
+            a = i * w + j
+            if layer[a] < 0:
+                continue
+            # the neighbours before it in raster order: left, and the three above
+            for di, dj in ((0, -1), (-1, -1), (-1, 0), (-1, 1)):
+                i2, j2 = i + di, j + dj
+                if 0 <= i2 and 0 <= j2 < w and layer[i2 * w + j2] == layer[a]:
+                    ra, rb = find_root(parent, a), find_root(parent, i2 * w + j2)
+                    if ra != rb:
+                        parent[max(ra, rb)] = min(ra, rb)
+    size = np.zeros(n, dtype=np.int64)
+    for a in range(n):
+        if layer[a] >= 0:
+            size[find_root(parent, a)] += 1
+    part_of_root = np.full(n, -1, dtype=np.int64)
+    start = [0]  # part p's offsets are vals[start[p]:start[p + 1]]
+    for which in range(2):
+        for a in range(n):
+            # a root is its component's first point: the components come in raster order
+            if layer[a] == which and parent[a] == a and size[a] >= min_size:
+                part_of_root[a] = len(start) - 1
+                start.append(start[-1] + size[a])
+    n_parts = len(start) - 1
+    part = np.full((h, w), -1, dtype=np.int64)
+    vals = np.empty(start[-1])
+    fill = np.array(start[:-1])
+    for i in range(h):
+        for j in range(w):
+            a = i * w + j
+            if layer[a] >= 0:
+                p = part_of_root[find_root(parent, a)]
+                part[i, j] = p
+                if p >= 0:
+                    vals[fill[p]] = smooth[i, j]
+                    fill[p] += 1
+    again = np.zeros(n_parts, dtype=np.bool_)
+    for p in range(n_parts):
+        again[p] = start[p + 1] - start[p] >= big or not math.isnan(
+            _parts_kernel(vals[start[p] : start[p + 1]], min_size, gap_m, robust)
+        )
+    return part, again
+
+
+def _dominant_normal(pts: np.ndarray, guess: np.ndarray, band: float) -> np.ndarray | None:
+    """Normal (3,) of the plane that best holds points of ``pts`` (M, 3) within ``band`` (least
+    sum of squared distances truncated at ``band``: MSAC, Torr and Zisserman 2000), of
+    ``_LAYER_HYPOTHESES`` planes through three points within 20 degrees of ``guess``, refitted
+    by least squares to the points in its band (of ``_REFIT_POINTS`` or so spread over the
+    region); None when no hypothesis qualifies."""
+    if len(pts) < 3:
+        return None
+    rng = np.random.default_rng(len(pts))
+    sample = pts[rng.choice(len(pts), min(len(pts), _LAYER_SAMPLES), replace=False)]
+    tri = rng.integers(0, len(pts), size=(_LAYER_HYPOTHESES, 3))
+    normals = np.cross(pts[tri[:, 1]] - pts[tri[:, 0]], pts[tri[:, 2]] - pts[tri[:, 0]])
+    norms = np.linalg.norm(normals, axis=1)
+    ok = norms > 1e-12
+    normals = normals[ok] / norms[ok, None]
+    normals *= np.sign(normals @ guess)[:, None]
+    keep = normals @ guess > _LAYER_COS
+    if not keep.any():
+        return None
+    normals, origins = normals[keep], pts[tri[ok][keep, 0]]
+    offsets = -np.einsum("ij,ij->i", normals, origins)
+    # MSAC's truncated square, not a count: a plane tilted across two layers can hold as many
+    # points within the band as either layer's own plane, spread over it rather than on it
+    cost = np.minimum((sample @ normals.T + offsets) ** 2, band * band).sum(axis=0)
+    best = int(np.argmin(cost))
+    n, off = normals[best], float(offsets[best])
+    some = pts[:: max(1, len(pts) // _REFIT_POINTS)]
+    for _ in range(_NORMAL_REFITS):
+        on = some[np.abs(some @ n + off) < band]
+        if len(on) < 3:
+            return None
+        c = on.mean(axis=0)
+        _, vecs = np.linalg.eigh((on - c).T @ (on - c))
+        n = vecs[:, 0] if vecs[:, 0] @ guess >= 0 else -vecs[:, 0]
+        off = -float(n @ c)
+    return n
