@@ -224,7 +224,7 @@ def pointcloud2_points(msg: Any) -> tuple[np.ndarray, np.ndarray | None]:
     with np.errstate(over="ignore", invalid="ignore"):  # float64 beyond float32: no return
         for i, axis in enumerate("xyz"):
             xyz[..., i] = points[axis]
-    xyz[~np.isfinite(xyz)] = np.nan
+    np.copyto(xyz, np.nan, where=np.isinf(xyz))  # NaN stays NaN
     rgb = None
     if colour:
         bits = points["colour"].astype(np.uint32)
