@@ -655,3 +655,32 @@ def test_every_checks_margin_is_non_negative_exactly_when_it_passes(
             assert (k.margin >= 0) == k.passed, k
         elif k.margin == -math.inf:
             assert not k.passed, k
+
+
+def test_the_order_statistic_kernels_match_numpy_bit_for_bit() -> None:
+    from rbcdd.rules.support import _median_kernel, _percentile_kernel
+
+    rng = np.random.default_rng(3)
+    for n in (*range(1, 40), 257, 4000):
+        for x in (rng.normal(size=n), np.round(rng.normal(size=n), 1)):  # with ties, too
+            assert _median_kernel(x.copy()) == np.median(x)
+            for q in (0, 2, 5, 50, 95, 98, 100):
+                assert _percentile_kernel(x.copy(), float(q)) == np.percentile(x, q), (n, q)
+
+
+def test_the_scan_points_kernel_splits_the_returns_as_numpy_does() -> None:
+    from rbcdd.rules.compose import _scan_points_kernel
+
+    rng = np.random.default_rng(4)
+    pts = rng.normal(size=(5000, 3)).astype(np.float32)
+    labels = rng.integers(-1, 3, size=5000).astype(np.int32)
+    valid = (labels >= 0) | (rng.random(5000) < 0.5)
+    sampled, bounds, seen, free = _scan_points_kernel(pts, labels, valid, 3, 1000)
+    wide = pts.astype(np.float64)
+    for k in range(3):
+        own = wide[labels == k]
+        np.testing.assert_array_equal(
+            sampled[bounds[k] : bounds[k + 1]], own[:: len(own) // 1000 + 1]
+        )
+    np.testing.assert_array_equal(seen, wide[valid])
+    np.testing.assert_array_equal(free, wide[valid & (labels < 0)])

@@ -7,6 +7,7 @@ import dataclasses
 import math
 
 import numpy as np
+from numba import njit
 
 from rbcdd.extents import Extent, ExtentsResult
 from rbcdd.normals import NormalsResult
@@ -62,20 +63,20 @@ def decide(
     """
     if not planes.planes:
         return Decision(False, (), (), {}, f"no closed door: {planes.reason or 'no planes found'}")
-    pts = normals.points.reshape(-1, 3).astype(np.float64)
-    flat = planes.labels.ravel()
-    order = np.argsort(flat, kind="stable")
-    bounds = np.searchsorted(flat[order], np.arange(len(planes.planes) + 1))
-    members = {p.id: pts[order[bounds[p.id] : bounds[p.id + 1]]] for p in planes.planes}
-    for pid, m in members.items():
-        if len(m) > _MAX_WALL_SAMPLES:
-            members[pid] = m[:: len(m) // _MAX_WALL_SAMPLES + 1]
+    sampled, bounds, seen, free = _scan_points_kernel(
+        normals.points.reshape(-1, 3),
+        planes.labels.ravel(),
+        normals.valid.ravel(),
+        len(planes.planes),
+        _MAX_WALL_SAMPLES,
+    )
+    members = {p.id: sampled[bounds[p.id] : bounds[p.id + 1]] for p in planes.planes}
     ext = {e.plane_id: e for e in extents.extents}
     cos_h = math.cos(math.radians(params.parallel_tol_deg))
     horizontal = {p.id for p in planes.planes if abs(p.normal[2]) > cos_h}
     vertical = [p for p in planes.planes if abs(p.normal[2]) < math.sin(math.radians(45.0))]
     walls = [p for p in vertical if _angle_from_x(p.normal) <= params.parallel_tol_deg]
-    extension = wall_extensions(pts[(flat < 0) & normals.valid.ravel()], walls)
+    extension = wall_extensions(free, walls)
     cands = [p for p in vertical if p.n_points >= params.min_door_points]
     jambs = [p for p in vertical if _angle_from_x(p.normal) > 45.0]
     floors = [p for p in planes.planes if p.id in horizontal and p.centroid[2] < -_FLOOR_BELOW_M]
@@ -83,7 +84,7 @@ def decide(
     # points than the floor beyond it
     floors = [p for p in floors if p.n_points >= params.min_door_points] or floors
     floor = min(floors, key=lambda p: p.centroid[2]) if floors else None
-    around = Surroundings(walls, jambs, members, extension, pts[normals.valid.ravel()])
+    around = Surroundings(walls, jambs, members, extension, seen)
     results = [
         evaluate_candidate(p, ext[p.id], around, params, _floor_under(floor, ext[p.id]))
         for p in cands
@@ -111,6 +112,72 @@ def decide(
             f"({fail.name}: {fail.detail or fail.value})"
         )
     return Decision(bool(doors), doors, tuple(results), roles, reason)
+
+
+@njit(cache=True)
+def _scan_points_kernel(
+    points: np.ndarray, labels: np.ndarray, valid: np.ndarray, n_planes: int, max_samples: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A scan's returns as the rules read them, in two passes over its pixels.
+
+    Parameters
+    ----------
+    points : (N, 3) points, metres, aligned frame.
+    labels : (N,) each point's plane id (0 .. ``n_planes`` - 1), negative for none.
+    valid : (N,) bool, the point is a return.
+    n_planes : how many planes the labels name.
+    max_samples : a plane with more points than this keeps every k-th of them in pixel order,
+        ``k = n // max_samples + 1`` (the points of the walls stand for them, about this many).
+
+    Returns
+    -------
+    sampled : (S, 3) float64, each plane's points in pixel order, sampled, plane after plane.
+    bounds : (n_planes + 1,) int64, plane i's points are ``sampled[bounds[i]:bounds[i + 1]]``.
+    seen : (V, 3) float64, the valid points in pixel order.
+    free : (F, 3) float64, the valid points in no plane, in pixel order.
+    """
+    n = points.shape[0]
+    counts = np.zeros(n_planes, dtype=np.int64)
+    n_seen = 0
+    n_free = 0
+    for i in range(n):
+        lab = labels[i]
+        if 0 <= lab < n_planes:
+            counts[lab] += 1
+        if valid[i]:
+            n_seen += 1
+            if lab < 0:
+                n_free += 1
+    step = np.ones(n_planes, dtype=np.int64)
+    bounds = np.zeros(n_planes + 1, dtype=np.int64)
+    for k in range(n_planes):
+        if counts[k] > max_samples:
+            step[k] = counts[k] // max_samples + 1
+        bounds[k + 1] = bounds[k] + (counts[k] + step[k] - 1) // step[k]
+    sampled = np.empty((bounds[n_planes], 3))
+    seen = np.empty((n_seen, 3))
+    free = np.empty((n_free, 3))
+    at = bounds[:n_planes].copy()
+    taken = np.zeros(n_planes, dtype=np.int64)
+    i_seen = 0
+    i_free = 0
+    for i in range(n):
+        lab = labels[i]
+        if 0 <= lab < n_planes:
+            if taken[lab] % step[lab] == 0:
+                for c in range(3):
+                    sampled[at[lab], c] = points[i, c]
+                at[lab] += 1
+            taken[lab] += 1
+        if valid[i]:
+            for c in range(3):
+                seen[i_seen, c] = points[i, c]
+            i_seen += 1
+            if lab < 0:
+                for c in range(3):
+                    free[i_free, c] = points[i, c]
+                i_free += 1
+    return sampled, bounds, seen, free
 
 
 def evaluate_candidate(

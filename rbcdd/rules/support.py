@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from rbcdd.extents import Extent
 from rbcdd.params import RuleParams
@@ -45,6 +46,7 @@ from rbcdd.rules.geometry import (
 )
 
 _FACE_NOISE_RATIO = 2.0  # a wall face this many inlier distances in front bounds a foot
+_ZONE_MARGIN_M = 1e-3  # a reveal zone's limits widened by this for the cheap first pass
 
 
 @dataclass(frozen=True)
@@ -322,13 +324,15 @@ def _pieces_of(
     half = e.size / 2
     out: list[tuple[int, WallPiece]] = []
     own: dict[int, tuple[float, float] | None] = {}
+    rel = (wall_pts - e.center) @ e.axes[:, :2]
     for sign in (1, -1):
-        span = _side_span(wall_pts, e.center, e.axes, half[0] * sign, -half[1], half[1], sign)
+        span = _side_span(rel, half[0] * sign, -half[1], half[1], sign)
         own[sign] = span
         if span is not None:
             out.append((sign, WallPiece(span[0], span[1], recess_m, w.id, len(wall_pts))))
     if more is None or len(more) < _EXTENSION_MIN_POINTS:
         return out
+    rel_more: np.ndarray | None = None
     for sign in (1, -1):
         # the wall's own plane reaches the door on the other side: only then do returns on
         # that plane beyond this edge continue the same wall, rather than a far-flung
@@ -342,7 +346,9 @@ def _pieces_of(
             continue
         # the floor and the head meet the wall's plane along lines: keep clear of them
         b_in = half[1] * (1.0 - 2.0 * _EXTENSION_BAND)
-        span = _side_span(more, e.center, e.axes, half[0] * sign, -b_in, b_in, sign, True)
+        if rel_more is None:
+            rel_more = (more - e.center) @ e.axes[:, :2]
+        span = _side_span(rel_more, half[0] * sign, -b_in, b_in, sign, True)
         if span is not None:
             out.append((sign, WallPiece(span[0], span[1], recess_m, w.id, len(wall_pts))))
     return out
@@ -443,11 +449,9 @@ def _with_jambs(
         if j.id == door.id or abs(float(j.normal @ e.axes[:, 0])) < _JAMB_COS:
             continue
         rel = (around.members[j.id] - e.center) @ e.axes
-        depth = float(np.percentile(rel[:, 2], 95))
+        depth, a_mid, b_lo, b_hi = _jamb_stats_kernel(rel)
         if depth <= 0:
             continue
-        a_mid = float(np.median(rel[:, 0]))
-        b_lo, b_hi = np.percentile(rel[:, 1], [5, 95])
         overlap = float(min(b_hi, half[1]) - max(b_lo, -half[1]))
         for sign in (1, -1):
             gap = sign * a_mid - half[0]
@@ -458,6 +462,27 @@ def _with_jambs(
             if cur is None or _rank(found, params) < _rank(cur, params):
                 out[sign] = found
     return out
+
+
+@njit(cache=True)
+def _jamb_stats_kernel(rel: np.ndarray) -> tuple[float, float, float, float]:
+    """What :func:`_with_jambs` reads of a jamb's points in a door box's coordinates.
+
+    Parameters
+    ----------
+    rel : (M, 3) the points' width, height and depth in front of the plane, m, M >= 1.
+
+    Returns
+    -------
+    ``(depth, a_mid, b_lo, b_hi)``: the 95th percentile of their depth, the median of their
+    width coordinate and the 5th and 95th percentiles of their height, m.
+    """
+    depth = _percentile_kernel(rel[:, 2].copy(), 95.0)
+    a_mid = _median_kernel(rel[:, 0].copy())
+    col = rel[:, 1].copy()
+    b_lo = _percentile_kernel(col, 5.0)
+    b_hi = _percentile_kernel(col, 95.0)
+    return depth, a_mid, b_lo, b_hi
 
 
 def _with_reveals(
@@ -554,9 +579,7 @@ def wall_extensions(free: np.ndarray, walls: list[Plane]) -> dict[int, np.ndarra
 
 
 def _side_span(
-    wall_pts: np.ndarray,
-    center: np.ndarray,
-    axes: np.ndarray,
+    rel: np.ndarray,
     a_edge: float,
     b_lo: float,
     b_hi: float,
@@ -565,21 +588,132 @@ def _side_span(
 ) -> tuple[float, float] | None:
     """Where a wall's points lie beyond one door edge: ``(start, end)`` in metres from the edge.
 
-    Only points at the door's height count. ``sign`` +1 looks beyond the left (+width) edge,
-    -1 beyond the right one. None when the wall has no point there (``robust``: fewer than
-    ``_EXTENSION_MIN_POINTS``; the span is then that of the 2nd to 98th percentile, so a few
-    stray returns do not make support).
+    ``rel`` holds the points in the door box's width and height coordinates, (M, 2) m, and
+    ``a_edge`` is the edge's width coordinate. Only points at the door's height (``b_lo`` to
+    ``b_hi``) count. ``sign`` +1 looks beyond the left (+width) edge, -1 beyond the right one.
+    None when the wall has no point there (``robust``: fewer than ``_EXTENSION_MIN_POINTS``;
+    the span is then that of the 2nd to 98th percentile, so a few stray returns do not make
+    support).
     """
-    rel = (wall_pts - center) @ axes[:, :2]
-    a, b = rel[:, 0] * sign - a_edge * sign, rel[:, 1]
-    sel = (a >= -_EDGE_SLACK_M) & (b >= b_lo) & (b <= b_hi)
-    if not sel.any() or (robust and sel.sum() < _EXTENSION_MIN_POINTS):
-        return None
-    av = a[sel]
+    found, lo, hi = _side_span_kernel(
+        rel, a_edge, b_lo, b_hi, sign, robust, _EDGE_SLACK_M, _EXTENSION_MIN_POINTS
+    )
+    return (lo, hi) if found else None
+
+
+@njit(cache=True)
+def _side_span_kernel(
+    rel: np.ndarray,
+    a_edge: float,
+    b_lo: float,
+    b_hi: float,
+    sign: int,
+    robust: bool,
+    slack: float,
+    min_points: int,
+) -> tuple[bool, float, float]:
+    """:func:`_side_span` in one pass over the points.
+
+    Parameters
+    ----------
+    rel : (M, 2+) points in the box's width and height coordinates, m.
+    a_edge, b_lo, b_hi, sign, robust : as :func:`_side_span` takes them.
+    slack : how far (m) inside the edge a point still counts (``_EDGE_SLACK_M``).
+    min_points : the fewest points a robust span needs.
+
+    Returns
+    -------
+    ``(found, start, end)``, m beyond the edge; ``found`` False when there is none.
+    """
+    m = rel.shape[0]
+    a = np.empty(m)
+    n = 0
+    lo = np.inf
+    hi = -np.inf
+    for i in range(m):
+        ai = rel[i, 0] * sign - a_edge * sign
+        b = rel[i, 1]
+        if ai >= -slack and b >= b_lo and b <= b_hi:
+            a[n] = ai
+            n += 1
+            lo = min(lo, ai)
+            hi = max(hi, ai)
+    if n == 0 or (robust and n < min_points):
+        return False, 0.0, 0.0
     if robust:
-        lo, hi = np.percentile(av, [2, 98])
-        return float(lo), float(hi)
-    return float(av.min()), float(av.max())
+        return True, _percentile_kernel(a[:n], 2.0), _percentile_kernel(a[:n], 98.0)
+    return True, lo, hi
+
+
+@njit(cache=True)
+def _select_kernel(x: np.ndarray, k: int) -> float:
+    """The ``k``-th smallest of ``x`` (from 0), found in place (Hoare's selection).
+
+    Parameters
+    ----------
+    x : (n,) float64, reordered: afterwards none before index ``k`` is greater and none after
+        it is smaller.
+    k : 0 <= k < n.
+    """
+    lo, hi = 0, x.shape[0] - 1
+    while lo < hi:
+        pivot = x[(lo + hi) // 2]
+        i, j = lo, hi
+        while i <= j:
+            while x[i] < pivot:
+                i += 1
+            while x[j] > pivot:
+                j -= 1
+            if i <= j:
+                x[i], x[j] = x[j], x[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            break
+    return x[k]
+
+
+@njit(cache=True)
+def _percentile_kernel(x: np.ndarray, q: float) -> float:
+    """``np.percentile(x, q)`` (linear interpolation), bit for bit, for finite ``x``.
+
+    Parameters
+    ----------
+    x : (n,) float64, n >= 1, reordered (:func:`_select_kernel`).
+    q : the percentile, 0 to 100.
+    """
+    n = x.shape[0]
+    # numpy's own arithmetic: the virtual index, its floor and the lerp from either end
+    v = (n - 1) * (q / 100.0)
+    if v >= n - 1:
+        return x.max()
+    k = math.floor(v)
+    gamma = v - k
+    a = _select_kernel(x, k)
+    b = x[k + 1 :].min()
+    diff = b - a
+    if gamma >= 0.5:
+        return b - diff * (1 - gamma)
+    return a + diff * gamma
+
+
+@njit(cache=True)
+def _median_kernel(x: np.ndarray) -> float:
+    """``np.median(x)``, bit for bit, for finite ``x``.
+
+    Parameters
+    ----------
+    x : (n,) float64, n >= 1, reordered (:func:`_select_kernel`).
+    """
+    n = x.shape[0]
+    mid = _select_kernel(x, n // 2)
+    if n % 2 == 1:
+        return mid
+    return (x[: n // 2].max() + mid) / 2.0
 
 
 def _level_or_behind(
@@ -594,21 +728,69 @@ def _level_or_behind(
     """
     rel = (wall_pts - e.center) @ e.axes
     half = e.size / 2
-    in_height = np.abs(rel[:, 1]) <= half[1]
-    out: tuple[float, float] | None = None
+    found, depth, gap = _level_or_behind_kernel(
+        rel,
+        float(half[0]),
+        float(half[1]),
+        params.max_gap_m,
+        params.min_support_m,
+        _EDGE_SLACK_M,
+        _EXTENSION_MIN_POINTS,
+    )
+    return (depth, gap) if found else None
+
+
+@njit(cache=True)
+def _level_or_behind_kernel(
+    rel: np.ndarray,
+    half_w: float,
+    half_h: float,
+    max_gap: float,
+    min_support: float,
+    slack: float,
+    min_points: int,
+) -> tuple[bool, float, float]:
+    """:func:`_level_or_behind` on a wall's points in the box's coordinates.
+
+    Parameters
+    ----------
+    rel : (M, 3) the points' width, height and depth in front of the plane, m.
+    half_w, half_h : the box's half width and half height, m.
+    max_gap, min_support : ``max_gap_m`` and ``min_support_m``.
+    slack : how far (m) inside the edge a point still counts (``_EDGE_SLACK_M``).
+    min_points : the fewest points beside an edge that count.
+
+    Returns
+    -------
+    ``(found, depth, gap)``, m; ``found`` False when neither edge has such a wall.
+    """
+    m = rel.shape[0]
+    depths = np.empty(m)
+    found = False
+    best_depth = 0.0
+    best_gap = 0.0
     for sign in (1, -1):
-        a = rel[:, 0] * sign - half[0]
-        sel = in_height & (a >= -_EDGE_SLACK_M) & (a <= params.max_gap_m)
-        if sel.sum() < _EXTENSION_MIN_POINTS:
+        n = 0
+        b_lo = np.inf
+        b_hi = -np.inf
+        a_lo = np.inf
+        for i in range(m):
+            a = rel[i, 0] * sign - half_w
+            if abs(rel[i, 1]) <= half_h and a >= -slack and a <= max_gap:
+                depths[n] = rel[i, 2]
+                n += 1
+                b_lo = min(b_lo, rel[i, 1])
+                b_hi = max(b_hi, rel[i, 1])
+                a_lo = min(a_lo, a)
+        if n < min_points:
             continue
-        depth = float(np.median(rel[sel, 2]))
-        b = rel[sel, 1]
-        if depth > 0 or float(b.max() - b.min()) < params.min_support_m:
+        depth = _median_kernel(depths[:n])
+        if depth > 0 or b_hi - b_lo < min_support:
             continue
-        gap = max(0.0, float(a[sel].min()))
-        if out is None or gap < out[1]:
-            out = (depth, gap)
-    return out
+        gap = max(0.0, a_lo)
+        if not found or gap < best_gap:
+            found, best_depth, best_gap = True, depth, gap
+    return found, best_depth, best_gap
 
 
 def jamb_reveal(
@@ -648,6 +830,13 @@ def _reveal_zone(
     half = e.size / 2
     d_lo = max(0.5 * params.recess_min_m, _REVEAL_NOISE_FACTOR * noise_m, _REVEAL_BIN_M)
     d_hi = params.recess_max_m + _CASING_PROUD_M
+    # a cheap pass drops the returns far from the zone; the products below, on those left,
+    # are the ones that decide (each point's own, whatever others are with it)
+    points = points[
+        _near_zone_kernel(
+            points, e.center, e.axes, half, d_lo, d_hi, params.max_gap_m + _ZONE_MARGIN_M
+        )
+    ]
     depth = points @ e.axes[:, 2]
     base = float(e.center @ e.axes[:, 2])
     near = points[(depth >= base + d_lo) & (depth <= base + d_hi)]
@@ -658,6 +847,53 @@ def _reveal_zone(
         & (np.abs(rel[:, 0]) <= half[0] + params.max_gap_m)
     )
     return rel[keep], d_lo, d_hi
+
+
+@njit(cache=True)
+def _near_zone_kernel(
+    points: np.ndarray,
+    center: np.ndarray,
+    axes: np.ndarray,
+    half: np.ndarray,
+    d_lo: float,
+    d_hi: float,
+    beyond: float,
+) -> np.ndarray:
+    """Indices of the points that may lie in :func:`_reveal_zone`'s zone: each limit of the
+    zone widened by ``_ZONE_MARGIN_M``, far more than rounding can move a coordinate.
+
+    Parameters
+    ----------
+    points : (N, 3) returns, metres, aligned frame.
+    center : (3,) the box's centre; axes : (3, 3) its width, height and normal axes as columns.
+    half : (2+,) the box's half width and half height, m.
+    d_lo, d_hi : the zone's depths in front of the plane, m.
+    beyond : how far beyond an edge the zone reaches, m, with the margin.
+
+    Returns
+    -------
+    (K,) int64, in order.
+    """
+    n = points.shape[0]
+    out = np.empty(n, dtype=np.int64)
+    k = 0
+    tol = _ZONE_MARGIN_M
+    for i in range(n):
+        x = points[i, 0] - center[0]
+        y = points[i, 1] - center[1]
+        z = points[i, 2] - center[2]
+        d = x * axes[0, 2] + y * axes[1, 2] + z * axes[2, 2]
+        if d < d_lo - tol or d > d_hi + tol:
+            continue
+        b = x * axes[0, 1] + y * axes[1, 1] + z * axes[2, 1]
+        if abs(b) > half[1] + tol:
+            continue
+        a = abs(x * axes[0, 0] + y * axes[1, 0] + z * axes[2, 0])
+        if a < half[0] - 2 * _EDGE_SLACK_M - tol or a > half[0] + beyond:
+            continue
+        out[k] = i
+        k += 1
+    return out[:k]
 
 
 def _reveal_in(
