@@ -901,22 +901,93 @@ def _reveal_in(
 ) -> tuple[float, float, float] | None:
     """:func:`jamb_reveal` from the returns of :func:`_reveal_zone`."""
     rel, d_lo, d_hi = zone
-    a = rel[:, 0] * sign - e.size[0] / 2
-    sel = (a >= -2 * _EDGE_SLACK_M) & (a <= params.max_gap_m)
-    if int(sel.sum()) < _EXTENSION_MIN_POINTS:
-        return None
-    a_sel, b_sel, d_sel = a[sel], rel[sel, 1], rel[sel, 2]
-    a0 = float(np.median(a_sel))
-    on = np.abs(a_sel - a0) <= _REVEAL_HALF_M
-    if int(on.sum()) < _EXTENSION_MIN_POINTS:
-        return None
-    depth, height = d_sel[on], b_sel[on]
-    front = float(np.percentile(depth, 95))
-    if not max(params.recess_min_m, d_lo + _REVEAL_MIN_DEPTH_M) <= front <= d_hi:
-        return None
+    found, front, gap, span = _reveal_in_kernel(
+        rel,
+        float(e.size[0] / 2),
+        sign,
+        params.max_gap_m,
+        max(params.recess_min_m, d_lo + _REVEAL_MIN_DEPTH_M),
+        d_lo,
+        d_hi,
+    )
+    return (front, gap, span) if found else None
+
+
+@njit(cache=True)
+def _reveal_in_kernel(
+    rel: np.ndarray,
+    half_w: float,
+    sign: int,
+    max_gap: float,
+    least_front: float,
+    d_lo: float,
+    d_hi: float,
+) -> tuple[bool, float, float, float]:
+    """:func:`_reveal_in` on the zone's returns, its depth histogram binned as ``np.histogram``
+    bins it (equal bins from ``d_lo`` to the front, the last one closed).
+
+    Parameters
+    ----------
+    rel : (K, 3) the zone's returns: width, height and depth in front of the plane, m.
+    half_w : the box's half width, m.
+    sign : +1 for the left (+width) edge, -1 for the right one.
+    max_gap : ``max_gap_m``.
+    least_front : the shallowest front a reveal may have, m.
+    d_lo, d_hi : the zone's depth band, m.
+
+    Returns
+    -------
+    ``(found, depth, gap, span)`` as :func:`jamb_reveal` gives them; ``found`` False when there
+    is no reveal.
+    """
+    k = rel.shape[0]
+    a_sel = np.empty(k)
+    b_sel = np.empty(k)
+    d_sel = np.empty(k)
+    n = 0
+    for i in range(k):
+        a = rel[i, 0] * sign - half_w
+        if a >= -2 * _EDGE_SLACK_M and a <= max_gap:
+            a_sel[n], b_sel[n], d_sel[n] = a, rel[i, 1], rel[i, 2]
+            n += 1
+    if n < _EXTENSION_MIN_POINTS:
+        return False, 0.0, 0.0, 0.0
+    a0 = _median_kernel(a_sel[:n].copy())
+    m = 0
+    for i in range(n):
+        if abs(a_sel[i] - a0) <= _REVEAL_HALF_M:
+            d_sel[m], b_sel[m] = d_sel[i], b_sel[i]
+            m += 1
+    if m < _EXTENSION_MIN_POINTS:
+        return False, 0.0, 0.0, 0.0
+    depth, height = d_sel[:m], b_sel[:m]
+    front = _percentile_kernel(depth, 95.0)
+    if not least_front <= front <= d_hi:
+        return False, 0.0, 0.0, 0.0
     n_bins = max(1, int((front - d_lo) / _REVEAL_BIN_M))
-    counts, _ = np.histogram(depth, bins=n_bins, range=(d_lo, front))
-    if float(np.mean(counts > 0)) < _REVEAL_COVER:
-        return None
-    b_lo, b_hi = np.percentile(height, [5, 95])
-    return front, max(0.0, a0), float(b_hi - b_lo)
+    # np.histogram's bins: edges i * step + d_lo and the front itself, an index from the
+    # scaled depth corrected by the edges either side
+    delta = front - d_lo
+    step = delta / n_bins
+    edges = np.empty(n_bins + 1)
+    for j in range(n_bins):
+        edges[j] = j * step + d_lo
+    edges[n_bins] = front
+    filled = np.zeros(n_bins, dtype=np.bool_)
+    for i in range(m):
+        x = depth[i]
+        if not (x >= d_lo and x <= front):
+            continue
+        j = int(((x - d_lo) / delta) * n_bins)
+        if j == n_bins:
+            j -= 1
+        if x < edges[j]:
+            j -= 1
+        if x >= edges[j + 1] and j != n_bins - 1:
+            j += 1
+        filled[j] = True
+    if filled.sum() / n_bins < _REVEAL_COVER:
+        return False, 0.0, 0.0, 0.0
+    b_lo = _percentile_kernel(height, 5.0)
+    b_hi = _percentile_kernel(height, 95.0)
+    return True, front, max(0.0, a0), b_hi - b_lo
