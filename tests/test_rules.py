@@ -175,7 +175,7 @@ def test_the_wall_beyond_the_door_supports_it_in_one_plane_when_unsegmented(
     by_reveal = _far_wall_unsegmented(base, xy[1]).decision
     assert by_reveal.closed_door
     assert "the jamb's reveal" in by_reveal.doors[0].checks[1].detail
-    monkeypatch.setattr(rules_support, "_reveal_in", lambda zone, e, sign, params: None)
+    monkeypatch.setattr(rules_support, "reveal_in", lambda zone, e, sign, params: None)
     missed = _far_wall_unsegmented(base, xy[1]).decision
     assert not missed.closed_door
     assert "between_walls" in missed.reason

@@ -69,6 +69,7 @@ from rbcdd.rules.results import (
     Decision,
     SizeCheck,
 )
+from rbcdd.rules.reveals import jamb_reveal
 from rbcdd.rules.support import (
     FaceBelow,
     SideSupport,
@@ -77,7 +78,6 @@ from rbcdd.rules.support import (
     WallBehind,
     WallPiece,
     face_below,
-    jamb_reveal,
     wall_behind,
     wall_extensions,
     wall_pieces,

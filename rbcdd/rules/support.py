@@ -3,9 +3,9 @@
 :func:`wall_support` finds, per side, a :class:`Support`: wall pieces chained outwards from the
 edge (:func:`wall_pieces`; with :func:`wall_extensions`, the returns segmentation left out that
 lie on a wall's plane), else a jamb facing the sensor, the returns of the jamb's reveal
-(:func:`jamb_reveal`), or the edge occluding the leaf at a frame's depth. :func:`wall_behind`
-finds a wall that stands level with the plane or behind it. Furniture that screens one side is
-recognised here too (:func:`_screened_side`, :func:`_hidden_by_furniture`)."""
+(:func:`rbcdd.rules.reveals.jamb_reveal`), or the edge occluding the leaf at a frame's depth.
+:func:`wall_behind` finds a wall that stands level with the plane or behind it. Furniture that
+screens one side is recognised here too (:func:`_screened_side`, :func:`_hidden_by_furniture`)."""
 
 from __future__ import annotations
 
@@ -31,12 +31,7 @@ from rbcdd.rules.geometry import (
     _MAX_WALL_SAMPLES,
     _OCCLUDING_EDGE_ID,
     _RECESS_COS,
-    _REVEAL_BIN_M,
-    _REVEAL_COVER,
-    _REVEAL_HALF_M,
     _REVEAL_ID,
-    _REVEAL_MIN_DEPTH_M,
-    _REVEAL_NOISE_FACTOR,
     _SCREENED_SHARE,
     _allowed_gap,
     _angle_from_x,
@@ -44,9 +39,10 @@ from rbcdd.rules.geometry import (
     _face_tol,
     _occluded_strip,
 )
+from rbcdd.rules.order import median_kernel, percentile_kernel
+from rbcdd.rules.reveals import reveal_in, reveal_zone
 
 _FACE_NOISE_RATIO = 2.0  # a wall face this many inlier distances in front bounds a foot
-_ZONE_MARGIN_M = 1e-3  # a reveal zone's limits widened by this for the cheap first pass
 
 
 @dataclass(frozen=True)
@@ -477,11 +473,11 @@ def _jamb_stats_kernel(rel: np.ndarray) -> tuple[float, float, float, float]:
     ``(depth, a_mid, b_lo, b_hi)``: the 95th percentile of their depth, the median of their
     width coordinate and the 5th and 95th percentiles of their height, m.
     """
-    depth = _percentile_kernel(rel[:, 2].copy(), 95.0)
-    a_mid = _median_kernel(rel[:, 0].copy())
+    depth = percentile_kernel(rel[:, 2].copy(), 95.0)
+    a_mid = median_kernel(rel[:, 0].copy())
     col = rel[:, 1].copy()
-    b_lo = _percentile_kernel(col, 5.0)
-    b_hi = _percentile_kernel(col, 95.0)
+    b_lo = percentile_kernel(col, 5.0)
+    b_hi = percentile_kernel(col, 95.0)
     return depth, a_mid, b_lo, b_hi
 
 
@@ -492,8 +488,8 @@ def _with_reveals(
     seen: np.ndarray,
     params: RuleParams,
 ) -> dict[int, Support | None]:
-    """``best`` with the support of a jamb's reveal (:func:`jamb_reveal`) on a side where
-    nothing bears ``min_support_m``, if the reveal does or nothing bears the side at all.
+    """``best`` with the support of a jamb's reveal (:func:`rbcdd.rules.reveals.jamb_reveal`) on a
+    side where nothing bears ``min_support_m``, if the reveal does or nothing bears the side at all.
 
     Seen along the wall, the far wall gives no return at all, and the jamb's reveal, which
     faces the sensor, holds too few pixels for a plane of its own (its returns join the planes
@@ -515,8 +511,8 @@ def _with_reveals(
         if e.clip_reason.get("left" if sign > 0 else "right") == "border":
             continue  # the image ends at that edge: whatever stands beyond it is not in view
         if zone is None:
-            zone = _reveal_zone(seen, e, params, door.threshold)
-        reveal = _reveal_in(zone, e, sign, params)
+            zone = reveal_zone(seen, e, params, door.threshold)
+        reveal = reveal_in(zone, e, sign, params)
         if reveal is not None and (cur is None or reveal[2] >= params.min_support_m):
             out[sign] = Support(*reveal, _REVEAL_ID)
     return out
@@ -641,79 +637,8 @@ def _side_span_kernel(
     if n == 0 or (robust and n < min_points):
         return False, 0.0, 0.0
     if robust:
-        return True, _percentile_kernel(a[:n], 2.0), _percentile_kernel(a[:n], 98.0)
+        return True, percentile_kernel(a[:n], 2.0), percentile_kernel(a[:n], 98.0)
     return True, lo, hi
-
-
-@njit(cache=True)
-def _select_kernel(x: np.ndarray, k: int) -> float:
-    """The ``k``-th smallest of ``x`` (from 0), found in place (Hoare's selection).
-
-    Parameters
-    ----------
-    x : (n,) float64, reordered: afterwards none before index ``k`` is greater and none after
-        it is smaller.
-    k : 0 <= k < n.
-    """
-    lo, hi = 0, x.shape[0] - 1
-    while lo < hi:
-        pivot = x[(lo + hi) // 2]
-        i, j = lo, hi
-        while i <= j:
-            while x[i] < pivot:
-                i += 1
-            while x[j] > pivot:
-                j -= 1
-            if i <= j:
-                x[i], x[j] = x[j], x[i]
-                i += 1
-                j -= 1
-        if k <= j:
-            hi = j
-        elif k >= i:
-            lo = i
-        else:
-            break
-    return x[k]
-
-
-@njit(cache=True)
-def _percentile_kernel(x: np.ndarray, q: float) -> float:
-    """``np.percentile(x, q)`` (linear interpolation), bit for bit, for finite ``x``.
-
-    Parameters
-    ----------
-    x : (n,) float64, n >= 1, reordered (:func:`_select_kernel`).
-    q : the percentile, 0 to 100.
-    """
-    n = x.shape[0]
-    # numpy's own arithmetic: the virtual index, its floor and the lerp from either end
-    v = (n - 1) * (q / 100.0)
-    if v >= n - 1:
-        return x.max()
-    k = math.floor(v)
-    gamma = v - k
-    a = _select_kernel(x, k)
-    b = x[k + 1 :].min()
-    diff = b - a
-    if gamma >= 0.5:
-        return b - diff * (1 - gamma)
-    return a + diff * gamma
-
-
-@njit(cache=True)
-def _median_kernel(x: np.ndarray) -> float:
-    """``np.median(x)``, bit for bit, for finite ``x``.
-
-    Parameters
-    ----------
-    x : (n,) float64, n >= 1, reordered (:func:`_select_kernel`).
-    """
-    n = x.shape[0]
-    mid = _select_kernel(x, n // 2)
-    if n % 2 == 1:
-        return mid
-    return (x[: n // 2].max() + mid) / 2.0
 
 
 def _level_or_behind(
@@ -784,210 +709,10 @@ def _level_or_behind_kernel(
                 a_lo = min(a_lo, a)
         if n < min_points:
             continue
-        depth = _median_kernel(depths[:n])
+        depth = median_kernel(depths[:n])
         if depth > 0 or b_hi - b_lo < min_support:
             continue
         gap = max(0.0, a_lo)
         if not found or gap < best_gap:
             found, best_depth, best_gap = True, depth, gap
     return found, best_depth, best_gap
-
-
-def jamb_reveal(
-    points: np.ndarray, e: Extent, sign: int, params: RuleParams, noise_m: float = 0.01
-) -> tuple[float, float, float] | None:
-    """The reveal of the jamb beside one vertical edge of a door plane, from the returns alone.
-
-    The reveal is the surface across the frame's depth, from the leaf's edge to the wall
-    face, perpendicular to both. It is taken to be there when the returns in front of the plane,
-    just beyond the edge and at the door's height, hold a strip at one width coordinate whose
-    depths run without a hole from the leaf up to a frame's depth.
-
-    Parameters
-    ----------
-    points : (N, 3) valid returns, metres, aligned frame.
-    e : the door plane's box.
-    sign : +1 for the left (+width) edge, -1 for the right one.
-    params : the rules' parameters.
-    noise_m : the door plane's inlier distance: returns nearer the plane than
-        ``_REVEAL_NOISE_FACTOR`` times it may be the plane's own, and the reveal must run at least
-        ``_REVEAL_MIN_DEPTH_M`` beyond that.
-
-    Returns
-    -------
-    ``(depth, gap, span)``: the reveal's front (the wall face) in front of the plane, its
-    distance beyond the edge and its height span, metres; None when there is no such strip.
-    """
-    return _reveal_in(_reveal_zone(points, e, params, noise_m), e, sign, params)
-
-
-def _reveal_zone(
-    points: np.ndarray, e: Extent, params: RuleParams, noise_m: float
-) -> tuple[np.ndarray, float, float]:
-    """The returns where either edge's reveal can be, in the box's coordinates (width, height,
-    depth in front): beside the plane at its height, at a frame's depth in front of it; with the
-    depth band's limits."""
-    half = e.size / 2
-    d_lo = max(0.5 * params.recess_min_m, _REVEAL_NOISE_FACTOR * noise_m, _REVEAL_BIN_M)
-    d_hi = params.recess_max_m + _CASING_PROUD_M
-    # a cheap pass drops the returns far from the zone; the products below, on those left,
-    # are the ones that decide (each point's own, whatever others are with it)
-    points = points[
-        _near_zone_kernel(
-            points, e.center, e.axes, half, d_lo, d_hi, params.max_gap_m + _ZONE_MARGIN_M
-        )
-    ]
-    depth = points @ e.axes[:, 2]
-    base = float(e.center @ e.axes[:, 2])
-    near = points[(depth >= base + d_lo) & (depth <= base + d_hi)]
-    rel = (near - e.center) @ e.axes
-    keep = (
-        (np.abs(rel[:, 1]) <= half[1])
-        & (np.abs(rel[:, 0]) >= half[0] - 2 * _EDGE_SLACK_M)
-        & (np.abs(rel[:, 0]) <= half[0] + params.max_gap_m)
-    )
-    return rel[keep], d_lo, d_hi
-
-
-@njit(cache=True)
-def _near_zone_kernel(
-    points: np.ndarray,
-    center: np.ndarray,
-    axes: np.ndarray,
-    half: np.ndarray,
-    d_lo: float,
-    d_hi: float,
-    beyond: float,
-) -> np.ndarray:
-    """Indices of the points that may lie in :func:`_reveal_zone`'s zone: each limit of the
-    zone widened by ``_ZONE_MARGIN_M``, far more than rounding can move a coordinate.
-
-    Parameters
-    ----------
-    points : (N, 3) returns, metres, aligned frame.
-    center : (3,) the box's centre; axes : (3, 3) its width, height and normal axes as columns.
-    half : (2+,) the box's half width and half height, m.
-    d_lo, d_hi : the zone's depths in front of the plane, m.
-    beyond : how far beyond an edge the zone reaches, m, with the margin.
-
-    Returns
-    -------
-    (K,) int64, in order.
-    """
-    n = points.shape[0]
-    out = np.empty(n, dtype=np.int64)
-    k = 0
-    tol = _ZONE_MARGIN_M
-    for i in range(n):
-        x = points[i, 0] - center[0]
-        y = points[i, 1] - center[1]
-        z = points[i, 2] - center[2]
-        d = x * axes[0, 2] + y * axes[1, 2] + z * axes[2, 2]
-        if d < d_lo - tol or d > d_hi + tol:
-            continue
-        b = x * axes[0, 1] + y * axes[1, 1] + z * axes[2, 1]
-        if abs(b) > half[1] + tol:
-            continue
-        a = abs(x * axes[0, 0] + y * axes[1, 0] + z * axes[2, 0])
-        if a < half[0] - 2 * _EDGE_SLACK_M - tol or a > half[0] + beyond:
-            continue
-        out[k] = i
-        k += 1
-    return out[:k]
-
-
-def _reveal_in(
-    zone: tuple[np.ndarray, float, float], e: Extent, sign: int, params: RuleParams
-) -> tuple[float, float, float] | None:
-    """:func:`jamb_reveal` from the returns of :func:`_reveal_zone`."""
-    rel, d_lo, d_hi = zone
-    found, front, gap, span = _reveal_in_kernel(
-        rel,
-        float(e.size[0] / 2),
-        sign,
-        params.max_gap_m,
-        max(params.recess_min_m, d_lo + _REVEAL_MIN_DEPTH_M),
-        d_lo,
-        d_hi,
-    )
-    return (front, gap, span) if found else None
-
-
-@njit(cache=True)
-def _reveal_in_kernel(
-    rel: np.ndarray,
-    half_w: float,
-    sign: int,
-    max_gap: float,
-    least_front: float,
-    d_lo: float,
-    d_hi: float,
-) -> tuple[bool, float, float, float]:
-    """:func:`_reveal_in` on the zone's returns, its depth histogram binned as ``np.histogram``
-    bins it (equal bins from ``d_lo`` to the front, the last one closed).
-
-    Parameters
-    ----------
-    rel : (K, 3) the zone's returns: width, height and depth in front of the plane, m.
-    half_w : the box's half width, m.
-    sign : +1 for the left (+width) edge, -1 for the right one.
-    max_gap : ``max_gap_m``.
-    least_front : the shallowest front a reveal may have, m.
-    d_lo, d_hi : the zone's depth band, m.
-
-    Returns
-    -------
-    ``(found, depth, gap, span)`` as :func:`jamb_reveal` gives them; ``found`` False when there
-    is no reveal.
-    """
-    k = rel.shape[0]
-    a_sel = np.empty(k)
-    b_sel = np.empty(k)
-    d_sel = np.empty(k)
-    n = 0
-    for i in range(k):
-        a = rel[i, 0] * sign - half_w
-        if a >= -2 * _EDGE_SLACK_M and a <= max_gap:
-            a_sel[n], b_sel[n], d_sel[n] = a, rel[i, 1], rel[i, 2]
-            n += 1
-    if n < _EXTENSION_MIN_POINTS:
-        return False, 0.0, 0.0, 0.0
-    a0 = _median_kernel(a_sel[:n].copy())
-    m = 0
-    for i in range(n):
-        if abs(a_sel[i] - a0) <= _REVEAL_HALF_M:
-            d_sel[m], b_sel[m] = d_sel[i], b_sel[i]
-            m += 1
-    if m < _EXTENSION_MIN_POINTS:
-        return False, 0.0, 0.0, 0.0
-    depth, height = d_sel[:m], b_sel[:m]
-    front = _percentile_kernel(depth, 95.0)
-    if not least_front <= front <= d_hi:
-        return False, 0.0, 0.0, 0.0
-    n_bins = max(1, int((front - d_lo) / _REVEAL_BIN_M))
-    # np.histogram's bins: edges i * step + d_lo and the front itself, an index from the
-    # scaled depth corrected by the edges either side
-    delta = front - d_lo
-    step = delta / n_bins
-    edges = np.empty(n_bins + 1)
-    for j in range(n_bins):
-        edges[j] = j * step + d_lo
-    edges[n_bins] = front
-    filled = np.zeros(n_bins, dtype=np.bool_)
-    for i in range(m):
-        x = depth[i]
-        if not (x >= d_lo and x <= front):
-            continue
-        j = int(((x - d_lo) / delta) * n_bins)
-        if j == n_bins:
-            j -= 1
-        if x < edges[j]:
-            j -= 1
-        if x >= edges[j + 1] and j != n_bins - 1:
-            j += 1
-        filled[j] = True
-    if filled.sum() / n_bins < _REVEAL_COVER:
-        return False, 0.0, 0.0, 0.0
-    b_lo = _percentile_kernel(height, 5.0)
-    b_hi = _percentile_kernel(height, 95.0)
-    return True, front, max(0.0, a0), b_hi - b_lo

@@ -1,0 +1,80 @@
+"""Order statistics in numba that give numpy's results bit for bit: the k-th smallest value,
+``np.percentile`` (linear interpolation) and ``np.median``, for the rules' compiled kernels."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def select_kernel(x: np.ndarray, k: int) -> float:
+    """The ``k``-th smallest of ``x`` (from 0), found in place (Hoare's selection).
+
+    Parameters
+    ----------
+    x : (n,) float64, reordered: afterwards none before index ``k`` is greater and none after
+        it is smaller.
+    k : 0 <= k < n.
+    """
+    lo, hi = 0, x.shape[0] - 1
+    while lo < hi:
+        pivot = x[(lo + hi) // 2]
+        i, j = lo, hi
+        while i <= j:
+            while x[i] < pivot:
+                i += 1
+            while x[j] > pivot:
+                j -= 1
+            if i <= j:
+                x[i], x[j] = x[j], x[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            break
+    return x[k]
+
+
+@njit(cache=True)
+def percentile_kernel(x: np.ndarray, q: float) -> float:
+    """``np.percentile(x, q)`` (linear interpolation), bit for bit, for finite ``x``.
+
+    Parameters
+    ----------
+    x : (n,) float64, n >= 1, reordered (:func:`select_kernel`).
+    q : the percentile, 0 to 100.
+    """
+    n = x.shape[0]
+    # numpy's own arithmetic: the virtual index, its floor and the lerp from either end
+    v = (n - 1) * (q / 100.0)
+    if v >= n - 1:
+        return x.max()
+    k = math.floor(v)
+    gamma = v - k
+    a = select_kernel(x, k)
+    b = x[k + 1 :].min()
+    diff = b - a
+    if gamma >= 0.5:
+        return b - diff * (1 - gamma)
+    return a + diff * gamma
+
+
+@njit(cache=True)
+def median_kernel(x: np.ndarray) -> float:
+    """``np.median(x)``, bit for bit, for finite ``x``.
+
+    Parameters
+    ----------
+    x : (n,) float64, n >= 1, reordered (:func:`select_kernel`).
+    """
+    n = x.shape[0]
+    mid = select_kernel(x, n // 2)
+    if n % 2 == 1:
+        return mid
+    return (x[: n // 2].max() + mid) / 2.0
