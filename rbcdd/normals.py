@@ -22,7 +22,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy import ndimage
 
 from rbcdd.params import NormalParams
 
@@ -119,19 +118,64 @@ def smallest_eigvecs(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def pixel_angle_of(points: np.ndarray) -> float:
     """Angular spacing of neighbouring pixels of an organized (H, W, 3) scan, in radians."""
-    rows = points[:: max(1, points.shape[0] // 24)]  # a couple of dozen rows are plenty
-    a = rows[:, :-1].reshape(-1, 3)
-    b = rows[:, 1:].reshape(-1, 3)
-    ok = np.isfinite(a).all(1) & np.isfinite(b).all(1)
-    if ok.sum() < 10:
+    step = max(1, points.shape[0] // 24)  # a couple of dozen rows are plenty
+    cosang = _pixel_cosines_kernel(np.ascontiguousarray(points), step)
+    if len(cosang) < 10:
         return 1.0 / 525.0
-    a, b = a[ok], b[ok]
-    na = np.linalg.norm(a, axis=1)
-    nb = np.linalg.norm(b, axis=1)
-    cosang = np.clip(np.einsum("ij,ij->i", a, b) / (na * nb), -1.0, 1.0)
     ang = np.arccos(cosang)
     ang = ang[ang > 0]
     return float(np.median(ang)) if len(ang) else 1.0 / 525.0
+
+
+@njit(cache=True)
+def _pixel_cosines_kernel(points: np.ndarray, step: int) -> np.ndarray:
+    """Cosines of the angles between the rays of horizontal pixel neighbours.
+
+    Parameters
+    ----------
+    points : (H, W, 3) float organized scan, NaN where invalid.
+    step : rows taken, every ``step``-th from the first.
+
+    Returns
+    -------
+    (P,) cosines, in the points' precision, clipped to [-1, 1], of the pairs of neighbours
+    both finite, row by row: what ``np.linalg.norm``, ``np.einsum`` and ``np.clip`` give
+    on those pairs, to the last bit (norms add ``(x² + y²) + z²``, the products of
+    single-precision points ``(x + y) + z``).
+    """
+    h, w = points.shape[0], points.shape[1]
+    out = np.empty(max(0, (h + step - 1) // step * (w - 1)), dtype=points.dtype)
+    k = 0
+    for i in range(0, h, step):
+        for j in range(w - 1):
+            ax, ay, az = points[i, j, 0], points[i, j, 1], points[i, j, 2]
+            bx, by, bz = points[i, j + 1, 0], points[i, j + 1, 1], points[i, j + 1, 2]
+            if not (
+                np.isfinite(ax)
+                and np.isfinite(ay)
+                and np.isfinite(az)
+                and np.isfinite(bx)
+                and np.isfinite(by)
+                and np.isfinite(bz)
+            ):
+                continue
+            na = np.sqrt((ax * ax + ay * ay) + az * az)
+            nb = np.sqrt((bx * bx + by * by) + bz * bz)
+            dot = (ax * bx + ay * by) + az * bz
+            den = na * nb
+            if den != 0:
+                c = dot / den
+            elif dot != 0:  # numpy's x / 0
+                c = np.inf if dot > 0 else -np.inf
+            else:
+                c = np.nan
+            if c > 1:  # a NaN stays NaN, as in np.clip
+                c = 1
+            elif c < -1:
+                c = -1
+            out[k] = c
+            k += 1
+    return out[:k]
 
 
 @njit(cache=True)
@@ -141,9 +185,10 @@ def _grid_moments_kernel(
     """Each pixel's window covariance from integral images, and the first steps of
     :func:`smallest_eigvecs` on it.
 
-    Returns ``(ok (h, w) bool, cov (h, w, 6) a00 a01 a02 a11 a12 a22, det_num (h, w),
-    p (h, w))``: ``ok`` marks valid points with at least 3 valid window points; ``det_num``
-    is the determinant of ``A - q I`` (q the mean eigenvalue) and ``p`` the spread of the
+    Returns ``(ok (h, w) bool, cov (n, 6) a00 a01 a02 a11 a12 a22, det_num (n,), p (n,))``:
+    ``ok`` marks valid points with at least 3 valid window points, and the others are of
+    those n points, in pixel order (as ``array[ok]`` lists them); ``det_num`` is the
+    determinant of ``A - q I`` (q the mean eigenvalue) and ``p`` the spread of the
     eigenvalues that scales it.
     """
     h, w = points.shape[0], points.shape[1]
@@ -193,9 +238,10 @@ def _grid_moments_kernel(
                 acc[k] += col[j, k]
                 integral[i + 1, j + 1, k] = acc[k]
     ok = np.zeros((h, w), dtype=np.bool_)
-    cov = np.zeros((h, w, 6))
-    det_num = np.zeros((h, w))
-    spread = np.zeros((h, w))
+    cov = np.empty((h * w, 6))
+    det_num = np.empty(h * w)
+    spread = np.empty(h * w)
+    n_ok = 0
     s = np.empty(10)
     for i in range(h):
         for j in range(w):
@@ -224,21 +270,22 @@ def _grid_moments_kernel(
             a11 = s[7] / n - my**2
             a12 = s[8] / n - my * mz
             a22 = s[9] / n - mz**2
-            cov[i, j, 0], cov[i, j, 1], cov[i, j, 2] = a00, a01, a02
-            cov[i, j, 3], cov[i, j, 4], cov[i, j, 5] = a11, a12, a22
+            cov[n_ok, 0], cov[n_ok, 1], cov[n_ok, 2] = a00, a01, a02
+            cov[n_ok, 3], cov[n_ok, 4], cov[n_ok, 5] = a11, a12, a22
             # smallest_eigvecs, step for step, up to its power and arc cosine
             q = (a00 + a11 + a22) / 3.0
             p1 = a01 * a01 + a02 * a02 + a12 * a12
             b00, b11, b22 = a00 - q, a11 - q, a22 - q
             p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1
             p = math.sqrt(p2 / 6.0)
-            det_num[i, j] = (
+            det_num[n_ok] = (
                 b00 * (b11 * b22 - a12 * a12)
                 - a01 * (a01 * b22 - a12 * a02)
                 + a02 * (a01 * a12 - b11 * a02)
             )
-            spread[i, j] = p
-    return ok, cov, det_num, spread
+            spread[n_ok] = p
+            n_ok += 1
+    return ok, cov[:n_ok], det_num[:n_ok], spread[:n_ok]
 
 
 @njit(cache=True)
@@ -246,20 +293,25 @@ def _grid_eigen_kernel(
     points: np.ndarray, ok: np.ndarray, cov: np.ndarray, spread: np.ndarray, phi: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """The rest of :func:`smallest_eigvecs` from ``phi`` (arc cosine over 3), then curvature
-    and orientation towards the origin: ``(normals (h, w, 3) float32, curvature (h, w))``."""
+    and orientation towards the origin: ``(normals (h, w, 3) float32, curvature (h, w))``.
+
+    ``cov``, ``spread`` and ``phi`` are of the ``ok`` pixels, in pixel order, as
+    :func:`_grid_moments_kernel` lists them."""
     h, w = ok.shape
     normals = np.full((h, w, 3), np.nan, dtype=np.float32)
     curvature = np.full((h, w), np.nan, dtype=np.float32)
+    k = -1
     for i in range(h):
         for j in range(w):
             if not ok[i, j]:
                 continue
-            a00, a01, a02 = cov[i, j, 0], cov[i, j, 1], cov[i, j, 2]
-            a11, a12, a22 = cov[i, j, 3], cov[i, j, 4], cov[i, j, 5]
+            k += 1
+            a00, a01, a02 = cov[k, 0], cov[k, 1], cov[k, 2]
+            a11, a12, a22 = cov[k, 3], cov[k, 4], cov[k, 5]
             q = (a00 + a11 + a22) / 3.0
-            p = spread[i, j]
-            e_max = q + 2.0 * p * math.cos(phi[i, j])
-            e_min = q + 2.0 * p * math.cos(phi[i, j] + 2.0 * math.pi / 3.0)
+            p = spread[k]
+            e_max = q + 2.0 * p * math.cos(phi[k])
+            e_min = q + 2.0 * p * math.cos(phi[k] + 2.0 * math.pi / 3.0)
             e_mid = 3.0 * q - e_max - e_min
             r0x, r0y, r0z = a00 - e_min, a01, a02
             r1x, r1y, r1z = a01, a11 - e_min, a12
@@ -322,10 +374,8 @@ def grid_normals(
     ok, cov, det_num, spread = _grid_moments_kernel(
         points, np.ascontiguousarray(half_window, dtype=np.int64)
     )
-    p = spread[ok]
-    safe = np.where(p > 0, p, 1.0)
-    phi = np.zeros(ok.shape)
-    phi[ok] = np.arccos(np.clip(det_num[ok] / (safe**3) / 2.0, -1.0, 1.0)) / 3.0
+    safe = np.where(spread > 0, spread, 1.0)
+    phi = np.arccos(np.clip(det_num / (safe**3) / 2.0, -1.0, 1.0)) / 3.0
     normals, curvature = _grid_eigen_kernel(points, ok, cov, spread, phi)
     return normals, curvature, ok
 
@@ -404,22 +454,74 @@ def depth_edges(points: np.ndarray, factor: float) -> np.ndarray:
     The range image is median-filtered (3 x 3) first, so that depth noise hopping between
     quantization levels is not taken for an edge while a recess's step is kept. Missing
     returns are not edges: the window sums simply leave them out.
+
+    Parameters
+    ----------
+    points : (h, w, 3) float32 or float64, metres, NaN where invalid.
+    factor : range step, as a share of the range, that is an edge.
     """
-    raw = np.linalg.norm(points, axis=2)
-    edge = np.zeros(raw.shape, dtype=bool)
-    if factor <= 0:
+    pts = np.ascontiguousarray(points)
+    raw, _ = _ranges_kernel(pts, pts.dtype.type(np.finfo(pts.dtype).max))
+    return _depth_edges_kernel(raw, pts.dtype.type(factor))
+
+
+@njit(cache=True)
+def _ranges_kernel(points: np.ndarray, big: float) -> tuple[np.ndarray, np.ndarray]:
+    """Range image of an (h, w, 3) organized cloud, twice: ``(raw, filled)`` (h, w).
+
+    ``raw`` is ``np.linalg.norm(points, axis=2)`` (NaN where a coordinate is), ``filled`` the
+    same of ``np.nan_to_num(points, nan=0.0)`` (NaN coordinates 0, infinities ``± big``, the
+    largest finite value); both in the points' precision, adding ``(x² + y²) + z²`` as
+    numpy does.
+    """
+    h, w = points.shape[0], points.shape[1]
+    raw = np.empty((h, w), dtype=points.dtype)
+    filled = np.empty((h, w), dtype=points.dtype)
+    for i in range(h):
+        for j in range(w):
+            x, y, z = points[i, j, 0], points[i, j, 1], points[i, j, 2]
+            raw[i, j] = np.sqrt((x * x + y * y) + z * z)
+            if np.isfinite(x) and np.isfinite(y) and np.isfinite(z):
+                filled[i, j] = raw[i, j]
+                continue
+            x = big - big if np.isnan(x) else (big if x > 0 else -big) if np.isinf(x) else x
+            y = big - big if np.isnan(y) else (big if y > 0 else -big) if np.isinf(y) else y
+            z = big - big if np.isnan(z) else (big if z > 0 else -big) if np.isinf(z) else z
+            filled[i, j] = np.sqrt((x * x + y * y) + z * z)
+    return raw, filled
+
+
+@njit(cache=True)
+def _depth_edges_kernel(raw: np.ndarray, factor: float) -> np.ndarray:
+    """:func:`depth_edges` of the range image ``raw`` (h, w), NaN where invalid.
+
+    ``factor`` is of ``raw``'s precision, so that the comparisons are numpy's: in single
+    precision for single-precision ranges.
+    """
+    h, w = raw.shape
+    edge = np.zeros((h, w), dtype=np.bool_)
+    if not factor > 0:
         return edge
-    filled = np.where(np.isfinite(raw), raw, np.inf)
+    filled = np.empty_like(raw)
+    for i in range(h):
+        for j in range(w):
+            filled[i, j] = raw[i, j] if np.isfinite(raw[i, j]) else np.inf
     rng = median3x3(filled)
-    rng = np.where(np.isfinite(raw) & np.isfinite(rng), rng, np.nan)
-    for k in (1,):
-        with np.errstate(invalid="ignore"):
-            jump_c = np.abs(rng[:, :-k] - rng[:, k:]) > factor * np.fmin(rng[:, :-k], rng[:, k:])
-            jump_r = np.abs(rng[:-k, :] - rng[k:, :]) > factor * np.fmin(rng[:-k, :], rng[k:, :])
-        edge[:, :-k] |= jump_c
-        edge[:, k:] |= jump_c
-        edge[:-k, :] |= jump_r
-        edge[k:, :] |= jump_r
+    for i in range(h):
+        for j in range(w):
+            if not (np.isfinite(raw[i, j]) and np.isfinite(rng[i, j])):
+                rng[i, j] = np.nan
+    # a comparison with NaN is false, so a missing range is never beside a jump
+    for i in range(h):
+        for j in range(w - 1):
+            a, b = rng[i, j], rng[i, j + 1]
+            if abs(a - b) > factor * min(a, b):
+                edge[i, j] = edge[i, j + 1] = True
+    for i in range(h - 1):
+        for j in range(w):
+            a, b = rng[i, j], rng[i + 1, j]
+            if abs(a - b) > factor * min(a, b):
+                edge[i, j] = edge[i + 1, j] = True
     return edge
 
 
@@ -431,18 +533,107 @@ def window_half_widths(
     The k-neighbour window, widened to span ``radius_m`` at the pixel's range, and narrowed so
     that it does not reach across a depth edge (PCL's depth-change-factor idea): normals next
     to a recessed door stay those of the door and of the wall, not a blend of both.
+
+    Parameters
+    ----------
+    points : (h, w, 3) float32 or float64, metres, NaN where invalid.
+    pixel_angle : angular size of one pixel, radians.
+    params : the stage's parameters.
+    stride : grid decimation of ``points`` (the depth-change factor is per full pixel).
+
+    Returns
+    -------
+    (h, w) int64 half-widths, in pixels.
     """
     base = max(1, round((math.sqrt(params.k_neighbors) - 1) / 2))
-    rng = np.linalg.norm(np.nan_to_num(points, nan=0.0), axis=2)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        metric = np.ceil(params.radius_m / (np.maximum(rng, 1e-6) * pixel_angle))
-    metric = np.nan_to_num(metric, nan=base, posinf=params.max_window_px)
-    half = np.clip(np.maximum(metric, base), 1, max(params.max_window_px, base))
-    edges = depth_edges(points, params.depth_change_factor * stride)
-    if edges.any():
-        to_edge = ndimage.distance_transform_cdt(~edges, metric="chessboard")
-        half = np.minimum(half, np.maximum(to_edge - 1, 1))
-    return half.astype(np.int64)
+    pts = np.ascontiguousarray(points)
+    real = pts.dtype.type
+    raw, filled = _ranges_kernel(pts, real(np.finfo(pts.dtype).max))
+    edges = _depth_edges_kernel(raw, real(params.depth_change_factor * stride))
+    return _half_widths_kernel(
+        filled,
+        edges,
+        real(params.radius_m),
+        real(pixel_angle),
+        real(1e-6),
+        base,
+        params.max_window_px,
+    )
+
+
+@njit(cache=True)
+def _half_widths_kernel(
+    rng: np.ndarray,
+    edges: np.ndarray,
+    radius: float,
+    pixel_angle: float,
+    eps: float,
+    base: int,
+    max_px: int,
+) -> np.ndarray:
+    """:func:`window_half_widths` from the range image and the depth edges.
+
+    The metric half-width ``ceil(radius / (max(rng, 1e-6) * pixel_angle))`` is computed in
+    ``rng``'s precision (``radius`` and ``pixel_angle`` are of it, as numpy casts Python
+    floats), NaN taken for ``base`` and +inf for ``max_px``, then raised to ``base`` and
+    clipped to [1, max(max_px, base)]. Where there are edges, it is cut to one less than the
+    chessboard distance to the nearest edge pixel (at least 1): the distance comes from the
+    two-pass chamfer transform with unit steps to all eight neighbours, which is exact for
+    the chessboard metric (``ndimage.distance_transform_cdt``'s).
+
+    Parameters
+    ----------
+    rng : (h, w) float range image, no NaN.
+    edges : (h, w) bool depth edges.
+    """
+    h, w = rng.shape
+    cap = max(max_px, base)
+    half = np.empty((h, w), dtype=np.int64)
+    for i in range(h):
+        for j in range(w):
+            den = max(rng[i, j], eps) * pixel_angle
+            if den != 0:
+                q = radius / den
+            elif radius != 0 and not np.isnan(radius):  # numpy's x / 0, by the signs
+                q = np.inf if (radius > 0) == (math.copysign(1.0, den) > 0) else -np.inf
+            else:
+                q = np.nan
+            if np.isnan(q):
+                v = base
+            elif q >= cap:  # ceil(q) >= cap, +inf too (max_px, then clipped, is cap as well)
+                v = cap
+            elif q <= 0:  # ceil(q) <= 0 < base, -inf too
+                v = base
+            else:
+                v = max(math.ceil(q), base)
+            half[i, j] = min(max(v, 1), cap)
+    if not edges.any():
+        return half
+    # chessboard distance to the nearest edge pixel: forward, then backward chamfer pass
+    far = h + w
+    dist = np.empty((h, w), dtype=np.int64)
+    for i in range(h):
+        for j in range(w):
+            d = 0 if edges[i, j] else far
+            if d:
+                if j > 0:
+                    d = min(d, dist[i, j - 1] + 1)
+                if i > 0:
+                    for b in range(max(j - 1, 0), min(j + 2, w)):
+                        d = min(d, dist[i - 1, b] + 1)
+            dist[i, j] = d
+    for i in range(h - 1, -1, -1):
+        for j in range(w - 1, -1, -1):
+            d = dist[i, j]
+            if d:
+                if j < w - 1:
+                    d = min(d, dist[i, j + 1] + 1)
+                if i < h - 1:
+                    for b in range(max(j - 1, 0), min(j + 2, w)):
+                        d = min(d, dist[i + 1, b] + 1)
+                dist[i, j] = d
+            half[i, j] = min(half[i, j], max(d - 1, 1))
+    return half
 
 
 def estimate_normals(points: np.ndarray, params: NormalParams) -> NormalsResult:

@@ -255,6 +255,9 @@ def _best_oriented(
     best_n = np.zeros(3)
     best_off = 0.0
     best = -1
+    # the coordinates one after another, so that the counting loop runs over contiguous
+    # memory (vectorised); each distance is the same sum in the same order
+    sx, sy, sz = sample[:, 0].copy(), sample[:, 1].copy(), sample[:, 2].copy()
     for h in range(normals.shape[0]):
         nx, ny, nz = normals[h, 0], normals[h, 1], normals[h, 2]
         norm = math.sqrt(nx * nx + ny * ny + nz * nz)
@@ -263,9 +266,8 @@ def _best_oriented(
         nx, ny, nz = nx / norm, ny / norm, nz / norm
         off = -(nx * origins[h, 0] + ny * origins[h, 1] + nz * origins[h, 2])
         count = 0
-        for i in range(sample.shape[0]):
-            if abs(sample[i, 0] * nx + sample[i, 1] * ny + sample[i, 2] * nz + off) < threshold:
-                count += 1
+        for i in range(sx.shape[0]):
+            count += abs(sx[i] * nx + sy[i] * ny + sz[i] * nz + off) < threshold
         if count > best:
             best = count
             best_n[0], best_n[1], best_n[2] = nx, ny, nz
@@ -546,8 +548,11 @@ def fit_planes(
     shape = segments.labels.shape
     if segments.n_regions == 0:
         return PlanesResult((), np.full(shape, -1, np.int32), segments.reason or "no regions")
-    pts = normals.points.reshape(-1, 3).astype(np.float64)
-    nrm_all = np.nan_to_num(normals.normals.reshape(-1, 3).astype(np.float64), copy=False)
+    pts, nrm_all = _as_float64_kernel(
+        np.ascontiguousarray(normals.points).reshape(-1, 3),
+        np.ascontiguousarray(normals.normals).reshape(-1, 3),
+        np.finfo(np.float64).max,
+    )
     order, bounds = group_by_label(segments.labels, segments.n_regions)
     labels = np.full(len(pts), -1, dtype=np.int32)
     found: list[tuple[int, np.ndarray, float, float, np.ndarray]] = []
@@ -587,6 +592,27 @@ def fit_planes(
         grid, planes = _recount(grid, planes, pts, params.min_points)
     reason = "" if planes else "RANSAC found no plane with enough inliers in any region"
     return PlanesResult(tuple(planes), grid.astype(np.int32), reason)
+
+
+@njit(cache=True)
+def _as_float64_kernel(
+    points: np.ndarray, normals: np.ndarray, big: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Double-precision copies of the (N, 3) points and normals, in one pass: the normals
+    with NaN made 0 and infinities ``± big`` (the largest double), as ``np.nan_to_num``."""
+    n = points.shape[0]
+    pts = np.empty((n, 3))
+    nrm = np.empty((n, 3))
+    for i in range(n):
+        for k in range(3):
+            pts[i, k] = points[i, k]
+            v = float(normals[i, k])
+            if np.isnan(v):
+                v = 0.0
+            elif np.isinf(v):
+                v = big if v > 0 else -big
+            nrm[i, k] = v
+    return pts, nrm
 
 
 def _recount(
