@@ -636,6 +636,20 @@ def _half_widths_kernel(
     return half
 
 
+@njit(cache=True)
+def _decimate_kernel(points: np.ndarray, stride: int) -> np.ndarray:
+    """``np.ascontiguousarray(points[::stride, ::stride])`` of an (H, W, 3) scan, copied in one
+    loop (numpy's strided copy of the three coordinates is several times slower)."""
+    h = (points.shape[0] + stride - 1) // stride
+    w = (points.shape[1] + stride - 1) // stride
+    out = np.empty((h, w, 3), dtype=points.dtype)
+    for i in range(h):
+        for j in range(w):
+            for k in range(3):
+                out[i, j, k] = points[i * stride, j * stride, k]
+    return out
+
+
 def estimate_normals(points: np.ndarray, params: NormalParams) -> NormalsResult:
     """Normals and curvature of an aligned cloud, by the grid or the kNN path.
 
@@ -650,7 +664,7 @@ def estimate_normals(points: np.ndarray, params: NormalParams) -> NormalsResult:
         method = "knn"
     if method == "grid":
         s = params.grid_stride
-        sub = np.ascontiguousarray(points[::s, ::s])
+        sub = _decimate_kernel(points, s)
         angle = pixel_angle_of(sub)
         half = window_half_widths(sub, angle, params, s)
         normals, curvature, valid = grid_normals(sub, half)
