@@ -19,6 +19,7 @@ import numpy as np
 from numba import njit
 from scipy import ndimage
 
+from rbcdd.exact import histogram_bin
 from rbcdd.params import SegmentParams
 
 _FACING_TOL_M = 0.005  # added to the projected edge tolerance of a facing layer
@@ -80,15 +81,7 @@ def _otsu_kernel(values: np.ndarray) -> float:
     for x in values:
         if not (first <= x <= last):
             continue
-        # np.histogram's bin of x: scaled, then corrected within an ulp of an edge
-        k = int((x - first) / (last - first) * nb)
-        if k == nb:
-            k -= 1
-        if x < edges[k]:
-            k -= 1
-        if x >= edges[k + 1] and k != nb - 1:
-            k += 1
-        hist[k] += 1
+        hist[histogram_bin(x, edges)] += 1
     w_total = hist.sum()
     m_total = 0.0
     for k in range(nb):

@@ -657,17 +657,6 @@ def test_every_checks_margin_is_non_negative_exactly_when_it_passes(
             assert not k.passed, k
 
 
-def test_the_order_statistic_kernels_match_numpy_bit_for_bit() -> None:
-    from rbcdd.rules.order import median_kernel, percentile_kernel
-
-    rng = np.random.default_rng(3)
-    for n in (*range(1, 40), 257, 4000):
-        for x in (rng.normal(size=n), np.round(rng.normal(size=n), 1)):  # with ties, too
-            assert median_kernel(x.copy()) == np.median(x)
-            for q in (0, 2, 5, 50, 95, 98, 100):
-                assert percentile_kernel(x.copy(), float(q)) == np.percentile(x, q), (n, q)
-
-
 def test_the_scan_points_kernel_splits_the_returns_as_numpy_does() -> None:
     from rbcdd.rules.compose import _scan_points_kernel
 

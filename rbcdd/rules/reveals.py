@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from rbcdd.exact import histogram_bin, median_kernel, percentile_kernel
 from rbcdd.extents import Extent
 from rbcdd.params import RuleParams
 from rbcdd.rules.geometry import (
@@ -19,7 +20,6 @@ from rbcdd.rules.geometry import (
     _REVEAL_MIN_DEPTH_M,
     _REVEAL_NOISE_FACTOR,
 )
-from rbcdd.rules.order import median_kernel, percentile_kernel
 
 _ZONE_MARGIN_M = 1e-3  # a reveal zone's limits widened by this for the cheap first pass
 
@@ -209,14 +209,7 @@ def _reveal_in_kernel(
         x = depth[i]
         if not (x >= d_lo and x <= front):
             continue
-        j = int(((x - d_lo) / delta) * n_bins)
-        if j == n_bins:
-            j -= 1
-        if x < edges[j]:
-            j -= 1
-        if x >= edges[j + 1] and j != n_bins - 1:
-            j += 1
-        filled[j] = True
+        filled[histogram_bin(x, edges)] = True
     if filled.sum() / n_bins < _REVEAL_COVER:
         return False, 0.0, 0.0, 0.0
     b_lo = percentile_kernel(height, 5.0)

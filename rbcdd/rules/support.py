@@ -17,6 +17,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from rbcdd.exact import median_kernel, percentile_kernel
 from rbcdd.extents import Extent
 from rbcdd.params import RuleParams
 from rbcdd.planes import Plane
@@ -39,7 +40,6 @@ from rbcdd.rules.geometry import (
     _face_tol,
     _occluded_strip,
 )
-from rbcdd.rules.order import median_kernel, percentile_kernel
 from rbcdd.rules.reveals import reveal_in, reveal_zone
 
 _FACE_NOISE_RATIO = 2.0  # a wall face this many inlier distances in front bounds a foot

@@ -1,5 +1,8 @@
-"""Order statistics in numba that give numpy's results bit for bit: the k-th smallest value,
-``np.percentile`` (linear interpolation) and ``np.median``, for the rules' compiled kernels."""
+"""numba functions that compute what numpy computes, bit for bit, for the stages' compiled
+kernels: the k-th smallest value, ``np.percentile`` (linear interpolation), ``np.median``, and
+``np.histogram``'s bin of a value. A kernel that stood in for numpy code with other arithmetic
+would move the stages' results by an ulp here and there, and with them, now and then, a
+verdict; the tests hold these to numpy's own results."""
 
 from __future__ import annotations
 
@@ -7,6 +10,24 @@ import math
 
 import numpy as np
 from numba import njit
+
+
+@njit(cache=True)
+def histogram_bin(x: float, edges: np.ndarray) -> int:
+    """``np.histogram``'s bin of ``x`` over the equal-width bins of ``edges`` (nb + 1,
+    ascending; ``edges[0] <= x <= edges[nb]``): the index from the scaled value, corrected by
+    the edges either side as numpy corrects it within an ulp of an edge; the last bin holds
+    the last edge."""
+    nb = edges.shape[0] - 1
+    first, last = edges[0], edges[nb]
+    k = int((x - first) / (last - first) * nb)
+    if k == nb:
+        k -= 1
+    if x < edges[k]:
+        k -= 1
+    if x >= edges[k + 1] and k != nb - 1:
+        k += 1
+    return k
 
 
 @njit(cache=True)

@@ -1,0 +1,35 @@
+"""Tests of rbcdd.exact: its numba functions give numpy's results bit for bit."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rbcdd.exact import histogram_bin, median_kernel, percentile_kernel
+
+
+def test_the_order_statistic_kernels_match_numpy_bit_for_bit() -> None:
+    rng = np.random.default_rng(3)
+    for n in (*range(1, 40), 257, 4000):
+        for x in (rng.normal(size=n), np.round(rng.normal(size=n), 1)):  # with ties, too
+            assert median_kernel(x.copy()) == np.median(x)
+            for q in (0, 2, 5, 50, 95, 98, 100):
+                assert percentile_kernel(x.copy(), float(q)) == np.percentile(x, q), (n, q)
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 70), st.sampled_from([None, 1, 2]))
+def test_histogram_bin_is_numpys_bin(seed: int, bins: int, decimals: int | None) -> None:
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=300) * rng.uniform(0.001, 10.0)
+    if decimals is not None:
+        x = np.round(x, decimals)  # values on the edges themselves
+    lo, hi = float(x.min()), float(x.max())
+    if lo == hi:
+        return
+    hist, edges = np.histogram(x, bins=bins, range=(lo, hi))
+    ours = np.zeros(bins, dtype=np.int64)
+    for v in x:
+        ours[histogram_bin(float(v), edges)] += 1
+    np.testing.assert_array_equal(ours, hist)
