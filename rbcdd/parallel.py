@@ -10,10 +10,13 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import dataclasses
 import os
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any, TypeVar
+
+import numpy as np
 
 K = TypeVar("K")
 R = TypeVar("R")
@@ -94,3 +97,89 @@ def ordered_map(
         while pending:
             done, fut = pending.popleft()
             yield done, fut.result()
+
+
+SHARED_MIN_BYTES = 1 << 20
+"""Arrays at least this large go to the workers through shared memory (:class:`SharedSlots`)
+rather than through the pool's pipe."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SharedArray:
+    """Where an array waits in shared memory for a worker (:meth:`SharedSlots.put`).
+
+    Attributes
+    ----------
+    name : the shared-memory block.
+    shape, dtype : the array's (``dtype`` as ``np.dtype.str``).
+    """
+
+    name: str
+    shape: tuple[int, ...]
+    dtype: str
+
+    def array(self) -> Any:
+        """The array, a view of the block (which this process keeps attached): valid until the
+        block is written again, so whoever reads it copies what it keeps."""
+        block = _attached(self.name)
+        return np.ndarray(self.shape, dtype=np.dtype(self.dtype), buffer=block.buf)
+
+
+_ATTACHED: collections.OrderedDict[str, Any] = collections.OrderedDict()
+_MAX_ATTACHED = 16
+
+
+def _attached(name: str) -> Any:
+    """The shared-memory block ``name``, attached once per process (the few most recent kept)."""
+    from multiprocessing import shared_memory
+
+    block = _ATTACHED.get(name)
+    if block is None:
+        block = shared_memory.SharedMemory(name=name)
+        _ATTACHED[name] = block
+        while len(_ATTACHED) > _MAX_ATTACHED:
+            _, old = _ATTACHED.popitem(last=False)
+            with contextlib.suppress(BufferError):  # a view of it still alive: left mapped
+                old.close()
+    return block
+
+
+class SharedSlots:
+    """A ring of shared-memory blocks that carry large arrays to worker processes: one copy
+    into the block here, none through the pool's pipe, and the worker reads it in place.
+
+    Slot ``k % n`` carries the ``k``-th array put, so a block is written again ``n`` puts
+    later: the caller keeps at most ``n`` of them in use (:func:`ordered_map` with
+    ``in_flight = n - 1``). A block grows when an array does not fit. :meth:`close` releases
+    them all.
+    """
+
+    def __init__(self, n: int) -> None:
+        self._blocks: list[Any] = [None] * max(1, n)
+        self._next = 0
+
+    def put(self, array: Any) -> SharedArray:
+        """``array`` copied into the next slot, and where it is."""
+        from multiprocessing import shared_memory
+
+        array = np.ascontiguousarray(array)
+        slot = self._next
+        self._next = (slot + 1) % len(self._blocks)
+        block = self._blocks[slot]
+        if block is None or block.size < array.nbytes:
+            if block is not None:
+                block.close()
+                block.unlink()
+            block = shared_memory.SharedMemory(create=True, size=max(1, array.nbytes))
+            self._blocks[slot] = block
+        np.ndarray(array.shape, dtype=array.dtype, buffer=block.buf)[...] = array
+        return SharedArray(block.name, array.shape, array.dtype.str)
+
+    def close(self) -> None:
+        """Release every block (a worker still reading one keeps its own mapping)."""
+        for i, block in enumerate(self._blocks):
+            if block is not None:
+                block.close()
+                with contextlib.suppress(FileNotFoundError):
+                    block.unlink()
+                self._blocks[i] = None

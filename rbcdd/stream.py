@@ -13,7 +13,10 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Any
+
+import numpy as np
 
 from rbcdd.errors import RbcddError
 from rbcdd.io.logs import LogFrame
@@ -80,8 +83,49 @@ def detect_frames(
             report, error = frame_report(frame, params, file)
             yield FrameResult(_light(frame), report, error)
         return
-    from rbcdd.parallel import ordered_map
+    from rbcdd.parallel import SharedSlots, ordered_map
 
-    jobs = ((_light(frame), (frame, params, file)) for frame in frames)
-    for done, outcome in ordered_map(frame_report, jobs, workers, 2 * workers - 1):
-        yield FrameResult(done, *outcome)
+    in_flight = 2 * workers - 1
+    slots = SharedSlots(in_flight + 1)  # one per frame a worker may still be reading
+    try:
+        jobs = ((_light(f), (_sharing(f, slots), params, file)) for f in frames)
+        for done, outcome in ordered_map(_shared_report, jobs, workers, in_flight):
+            yield FrameResult(done, *outcome)
+    finally:
+        slots.close()
+
+
+def _sharing(frame: LogFrame, slots: Any) -> LogFrame:
+    """``frame`` with its pending message's data in shared memory (``slots``) when it is
+    large: pickling a 640 x 480 cloud's 5 MB through the pool's pipe costs both ends more than
+    the detector can spare."""
+    from dataclasses import replace
+
+    from rbcdd.io.bag import MessageScan
+    from rbcdd.parallel import SHARED_MIN_BYTES
+
+    make = frame.pending
+    data = getattr(getattr(make, "msg", None), "data", None)
+    if not isinstance(make, MessageScan) or not isinstance(data, np.ndarray):
+        return frame
+    if data.nbytes < SHARED_MIN_BYTES:
+        return frame
+    msg = SimpleNamespace(**{**vars(make.msg), "data": slots.put(data)})
+    return replace(frame, pending=replace(make, msg=msg))
+
+
+def _shared_report(
+    frame: LogFrame, params: Params, file: str
+) -> tuple[dict[str, Any] | None, str | None]:
+    """:func:`frame_report` in a worker, reading the message's data where :func:`_sharing`
+    put it."""
+    from dataclasses import replace
+
+    from rbcdd.io.bag import MessageScan
+    from rbcdd.parallel import SharedArray
+
+    make = frame.pending
+    if isinstance(make, MessageScan) and isinstance(getattr(make.msg, "data", None), SharedArray):
+        msg = SimpleNamespace(**{**vars(make.msg), "data": make.msg.data.array()})
+        frame = replace(frame, pending=replace(make, msg=msg))
+    return frame_report(frame, params, file)

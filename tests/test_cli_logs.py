@@ -48,6 +48,23 @@ def test_two_workers_give_the_same_lines(bag: Path) -> None:
     assert [r["frame"] for r in _lines(two)] == [0, 2, 4]
 
 
+def test_workers_read_large_frames_from_shared_memory_and_leave_none_behind(
+    bag: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import rbcdd.parallel
+
+    def blocks() -> set[str]:
+        return {p.name for p in Path("/dev/shm").glob("psm_*")}
+
+    before = blocks()
+    monkeypatch.setattr(rbcdd.parallel, "SHARED_MIN_BYTES", 0)  # every frame through it
+    _, one, _ = run(["detect", "--json", str(bag)])
+    code, two, err = run(["detect", "--json", str(bag), "--workers", "2"])
+    assert code == 0 and err == ""
+    assert [_without_timings(r) for r in _lines(two)] == [_without_timings(r) for r in _lines(one)]
+    assert blocks() <= before
+
+
 def test_a_cut_bag_reports_the_frames_before_then_one_error_line(bag: Path, tmp_path: Path) -> None:
     cut = tmp_path / "cut.bag"
     data = bag.read_bytes()

@@ -8,7 +8,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from rbcdd.parallel import BLAS_THREAD_VARS, ordered_map, process_pool
+from rbcdd.parallel import BLAS_THREAD_VARS, SharedArray, SharedSlots, ordered_map, process_pool
 
 
 def _worker_state() -> tuple[int, dict[str, str | None]]:
@@ -58,3 +58,23 @@ def test_ordered_map_gives_back_the_jobs_in_flight_before_the_sources_error() ->
             assert result == key**3
             given.append(key)
     assert given == [0, 1, 2, 3, 4]
+
+
+def test_shared_slots_carry_arrays_to_the_workers_and_reuse_their_blocks() -> None:
+    import numpy as np
+
+    arrays = [np.arange(n, dtype=np.float32).reshape(-1, 2) * k for k, n in enumerate((8, 8, 40))]
+    slots = SharedSlots(2)
+    try:
+        shared = [slots.put(a) for a in arrays[:2]]
+        jobs = ((i, (s,)) for i, s in enumerate(shared))
+        got = dict(ordered_map(SharedArray.array, jobs, workers=2, in_flight=1))
+        for i, a in enumerate(arrays[:2]):
+            np.testing.assert_array_equal(got[i], a)
+        # the third array goes into the first slot again, grown to fit it
+        third = slots.put(arrays[2])
+        assert third.name != shared[0].name and third.shape == (20, 2)
+        np.testing.assert_array_equal(third.array(), arrays[2])
+        assert slots.put(arrays[0]).name == shared[1].name  # it fits: the same block
+    finally:
+        slots.close()
