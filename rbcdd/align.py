@@ -140,11 +140,18 @@ _fma32: Callable[..., Any] = intrinsic(_fma32_typing)
 
 @njit(cache=True)
 def _rotate_kernel(flat: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """``R @ p`` (N, 3; float32) of the float32 points ``flat`` (N, 3) by the float32 rotation
+    ``R`` (3, 3), each coordinate accumulated x, y, z with fused multiply-adds as a
+    single-precision BLAS product accumulates it."""
+    r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
+    r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
+    r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
     out = np.empty((flat.shape[0], 3), dtype=np.float32)
     for i in range(flat.shape[0]):
         x, y, z = flat[i, 0], flat[i, 1], flat[i, 2]
-        for k in range(3):
-            out[i, k] = _fma32(z, R[k, 2], _fma32(y, R[k, 1], x * R[k, 0]))
+        out[i, 0] = _fma32(z, r02, _fma32(y, r01, x * r00))
+        out[i, 1] = _fma32(z, r12, _fma32(y, r11, x * r10))
+        out[i, 2] = _fma32(z, r22, _fma32(y, r21, x * r20))
     return out
 
 

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 from scipy import ndimage
 
-from rbcdd.exact import histogram_bin
+from rbcdd.exact import histogram_bin, median_kernel
 from rbcdd.params import SegmentParams
 
 _FACING_TOL_M = 0.005  # added to the projected edge tolerance of a facing layer
@@ -128,48 +128,157 @@ def facing_layers_grid(
     )
     if len(idx) < params.min_region_size:
         return labels, 0
+    out, added = _facing_kernel(idx, xp, tp, labels, params.min_region_size)
+    return out, int(added)
+
+
+@njit(cache=True)
+def _facing_kernel(
+    idx: np.ndarray, xp: np.ndarray, tp: np.ndarray, labels: np.ndarray, min_size: int
+) -> tuple[np.ndarray, int]:
+    """:func:`facing_layers_grid`'s layers of the left-over points (:func:`_left_over_kernel`:
+    flat pixel indices ``idx`` (M,, ascending), x ``xp`` (M,; m) and tolerance ``tp`` (M,; m))
+    added to a copy of ``labels`` (h, w), and how many.
+
+    Each peak is found as numpy found it: bins ``np.arange(min, max + 2 bins, bin)`` of the
+    unspent points' x (start plus i times the first step), ``np.histogram``'s counts over
+    those edges (a value's bin by comparison with them), summed over three bins as
+    ``np.convolve(..., mode="same")`` sums them (its odd result for one or two bins
+    included), the first highest taken. A peak's patches are its points' 8-connected
+    components in the order ``ndimage.label`` numbers them (of their first pixel in raster
+    order).
+    """
     w = labels.shape[1]
-    # every left-over point, spent or not, is what a peak's prominence is judged against
-    unspent = np.ones(len(idx), dtype=bool)
+    m = idx.shape[0]
     out = labels.copy()
     flat_out = out.ravel()
-    next_id = int(out.max()) + 1
+    next_id = -1
+    for v in flat_out:
+        next_id = max(next_id, v)
+    next_id += 1
     added = 0
+    # every left-over point, spent or not, is what a peak's prominence is judged against
+    unspent = np.ones(m, dtype=np.bool_)
+    n_unspent = m
+    near_idx = np.empty(m, dtype=np.int64)
+    near_tp = np.empty(m)
     for _ in range(_FACING_MAX_LAYERS):
-        xs = xp[unspent]
-        if len(xs) < params.min_region_size:
+        if n_unspent < min_size:
             break
-        bins = np.arange(xs.min(), xs.max() + 2 * _FACING_BIN_M, _FACING_BIN_M)
-        hist, edges = np.histogram(xs, bins=bins)
-        hist = np.convolve(hist, np.ones(3), mode="same")
-        k = int(np.argmax(hist))
-        if hist[k] < params.min_region_size:
+        lo, hi = np.inf, -np.inf
+        for q in range(m):
+            if unspent[q]:
+                lo, hi = min(lo, xp[q]), max(hi, xp[q])
+        # np.arange's edges: ceil((stop - start) / bin) of them (at least 2, as they run two
+        # bins past the values), start plus i times the first step taken
+        n_edges = math.ceil((hi + 2 * _FACING_BIN_M - lo) / _FACING_BIN_M)
+        edges = np.empty(n_edges)
+        edges[0], edges[1] = lo, lo + _FACING_BIN_M
+        step = edges[1] - edges[0]
+        for k in range(2, n_edges):
+            edges[k] = lo + k * step
+        nb = n_edges - 1
+        hist = np.zeros(nb, dtype=np.int64)
+        first, last = edges[0], edges[nb]
+        for q in range(m):
+            x = xp[q]
+            if not unspent[q] or not (first <= x <= last):
+                continue
+            k = min(max(int((x - first) / (last - first) * nb), 0), nb - 1)
+            while k > 0 and x < edges[k]:
+                k -= 1
+            while k < nb - 1 and x >= edges[k + 1]:
+                k += 1
+            hist[k] += 1
+        best, k_best = -1.0, 0
+        if nb == 1:
+            best = float(hist[0])
+        elif nb == 2:
+            best, k_best = float(hist[0]), 0
+            if hist[0] + hist[1] > best:
+                best, k_best = float(hist[0] + hist[1]), 1
+        else:
+            for k in range(nb):
+                s = float(hist[k])
+                if k > 0:
+                    s += hist[k - 1]
+                if k < nb - 1:
+                    s += hist[k + 1]
+                if s > best:
+                    best, k_best = s, k
+        if best < min_size:
             break
-        peak = float(edges[k] + _FACING_BIN_M / 2)
-        dist = np.abs(xp - peak)
-        near = unspent & (dist < tp)
-        unspent &= ~near  # whatever happens, this peak is spent
+        peak = edges[k_best] + _FACING_BIN_M / 2
+        n_near = 0
+        for q in range(m):
+            # whatever happens, this peak is spent
+            if unspent[q] and abs(xp[q] - peak) < tp[q]:
+                unspent[q] = False
+                near_idx[n_near], near_tp[n_near] = idx[q], tp[q]
+                n_near += 1
+        n_unspent -= n_near
         # a layer stands out of its surroundings in x; a surface whose x runs through a range
         # fills the shoulders beside the peak as densely as the peak itself
-        t = float(np.median(tp[near])) if near.any() else _FACING_TOL_M
-        core = int((dist < 0.5 * t).sum())
-        shoulder = int(((dist >= 0.5 * t) & (dist < 1.5 * t)).sum())
-        if core < _FACING_PROMINENCE * shoulder or near.sum() < params.min_region_size:
+        t = median_kernel(near_tp[:n_near].copy()) if n_near else _FACING_TOL_M
+        core = shoulder = 0
+        for q in range(m):
+            d = abs(xp[q] - peak)
+            if d < 0.5 * t:
+                core += 1
+            elif d < 1.5 * t:
+                shoulder += 1
+        if core < _FACING_PROMINENCE * shoulder or n_near < min_size:
             continue
-        rr, cc = np.divmod(idx[near], w)
-        r0, c0 = int(rr.min()), int(cc.min())
-        crop = np.zeros((int(rr.max()) - r0 + 1, int(cc.max()) - c0 + 1), dtype=bool)
-        crop[rr - r0, cc - c0] = True
-        comp, _ = ndimage.label(crop, structure=np.ones((3, 3)))
-        lab = comp[rr - r0, cc - c0]
-        counts = np.bincount(lab)
-        for c in np.flatnonzero(counts >= params.min_region_size):
-            if c == 0:
-                continue
-            flat_out[idx[near][lab == c]] = next_id
-            next_id += 1
-            added += 1
+        found = _patches_kernel(near_idx[:n_near], w, min_size, flat_out, next_id)
+        next_id += found
+        added += found
     return out, added
+
+
+@njit(cache=True)
+def _patches_kernel(
+    near: np.ndarray, w: int, min_size: int, flat_out: np.ndarray, next_id: int
+) -> int:
+    """Label the 8-connected patches of ``min_size`` or more of the pixels ``near`` (K,,
+    ascending flat indices into an image ``w`` wide) in ``flat_out`` (h * w,) from ``next_id``
+    on, in the order ``ndimage.label`` numbers them; returns how many."""
+    k = near.shape[0]
+    r0, r1 = near[0] // w, near[k - 1] // w
+    c0, c1 = w, -1
+    for q in range(k):
+        c0, c1 = min(c0, near[q] % w), max(c1, near[q] % w)
+    cw = c1 - c0 + 1
+    at = np.full((r1 - r0 + 1) * cw, -1, dtype=np.int64)  # the crop's pixel -> its point
+    for q in range(k):
+        at[(near[q] // w - r0) * cw + near[q] % w - c0] = q
+    parent = np.arange(k)
+    for q in range(k):
+        r, c = near[q] // w - r0, near[q] % w - c0
+        # the neighbours before it in raster order: left, and the three above
+        for dr, dc in ((0, -1), (-1, -1), (-1, 0), (-1, 1)):
+            r2, c2 = r + dr, c + dc
+            if r2 < 0 or c2 < 0 or c2 >= cw:
+                continue
+            p = at[r2 * cw + c2]
+            if p >= 0:
+                ra, rb = find_root(parent, q), find_root(parent, p)
+                if ra != rb:
+                    parent[max(ra, rb)] = min(ra, rb)
+    size = np.zeros(k, dtype=np.int64)
+    for q in range(k):
+        size[find_root(parent, q)] += 1
+    # a root is its patch's first pixel: the patches come in raster order
+    new_id = np.full(k, -1, dtype=np.int64)
+    found = 0
+    for q in range(k):
+        if parent[q] == q and size[q] >= min_size:
+            new_id[q] = next_id + found
+            found += 1
+    for q in range(k):
+        lab = new_id[find_root(parent, q)]
+        if lab >= 0:
+            flat_out[near[q]] = lab
+    return found
 
 
 @njit(cache=True)
@@ -217,6 +326,16 @@ def split_layers_grid(
     leaked in, the ceiling beyond a corner the normals rounded), and one threshold parts only
     two: each part that still shows a step (and with ``robust_layers`` each large part) is
     examined again, up to ``_MAX_SPLIT_DEPTH`` times.
+
+    Parameters
+    ----------
+    pts : (h, w, 3) float points (m), taken in float64.
+    nrm : (h, w, 3) float normals, NaN taken as 0.
+    labels : (h, w) int regions, -1 for none.
+    params : the segment stage's parameters.
+
+    Returns the labels with the new parts numbered after the existing ones, and how many
+    regions were split.
     """
     n = int(labels.max()) + 1
     if n <= 0:
@@ -276,8 +395,8 @@ def _region_medians_kernel(
 
     ``block_pts`` (h, w, 3) and ``block_nrm`` (h, w, 3) are an image block, ``mask`` (h, w)
     the region in it; its points are taken in raster order. The medians are ``np.median``'s:
-    per axis, the normal's in the normals' dtype; the range as ``np.linalg.norm`` sums the
-    squares.
+    per axis, the normal's in the normals' dtype (NaN as 0); the range in float64, as
+    ``np.linalg.norm`` sums the squares.
     """
     h, w = mask.shape
     m = 0
@@ -295,8 +414,11 @@ def _region_medians_kernel(
             if seen % step == 0:
                 q = seen // step
                 for c in range(3):
-                    comps[c, q] = block_nrm[i, j, c]
-                x, y, z = block_pts[i, j, 0], block_pts[i, j, 1], block_pts[i, j, 2]
+                    v = block_nrm[i, j, c]
+                    comps[c, q] = 0.0 if math.isnan(v) else v
+                x = np.float64(block_pts[i, j, 0])
+                y = np.float64(block_pts[i, j, 1])
+                z = np.float64(block_pts[i, j, 2])
                 rng[q] = math.sqrt(x * x + y * y + z * z)
             seen += 1
     n_r = np.empty(3, dtype=block_nrm.dtype)
@@ -331,13 +453,13 @@ def _two_layers(
     # the offsets are numpy's (BLAS's) products, as the region's plane is everywhere else
     off = centred @ n_r
     den = _window_counts_kernel(mask)
-    smooth = _smoothed_offsets_kernel(off, mask, den)
+    smooth, vals = _smoothed_offsets_kernel(off, mask, den)
     if robust:
-        denoised = centred + (smooth[mask] - off)[:, None] * n_r
+        denoised = centred + (vals - off)[:, None] * n_r
         n_d = _dominant_normal(denoised, n_r, 0.5 * params.layer_gap_m)
         if n_d is not None:
-            smooth = _smoothed_offsets_kernel(centred @ n_d, mask, den)
-    t = _region_parts_kernel(smooth, mask, params.min_region_size, params.layer_gap_m, robust)
+            smooth, vals = _smoothed_offsets_kernel(centred @ n_d, mask, den)
+    t = _parts_kernel(vals, params.min_region_size, params.layer_gap_m, robust)
     if math.isnan(t):
         return None
     return t, smooth
@@ -369,23 +491,6 @@ def _centred_kernel(block_pts: np.ndarray, mask: np.ndarray) -> np.ndarray:
         for c in range(3):
             out[q, c] -= mean[c]
     return out
-
-
-@njit(cache=True)
-def _region_parts_kernel(
-    smooth: np.ndarray, mask: np.ndarray, min_size: int, gap_m: float, robust: bool
-) -> float:
-    """:func:`_parts_kernel` of the smoothed offsets ``smooth`` (h, w; m) of the region ``mask``
-    (h, w), taken in raster order."""
-    h, w = mask.shape
-    vals = np.empty(h * w)
-    m = 0
-    for i in range(h):
-        for j in range(w):
-            if mask[i, j]:
-                vals[m] = smooth[i, j]
-                m += 1
-    return _parts_kernel(vals[:m], min_size, gap_m, robust)
 
 
 @njit(cache=True)
@@ -428,11 +533,13 @@ def _window_counts_kernel(mask: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _smoothed_offsets_kernel(off: np.ndarray, mask: np.ndarray, den: np.ndarray) -> np.ndarray:
+def _smoothed_offsets_kernel(
+    off: np.ndarray, mask: np.ndarray, den: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """The offsets ``off`` (M,; m) of a region's points, in raster order, averaged over 5 x 5
     windows of its grid ``mask`` (h, w), ``den`` (h, w) the share of each window in it
-    (:func:`_window_counts_kernel`), as a grid (h, w), 0 off the region: a step stays, noise
-    goes."""
+    (:func:`_window_counts_kernel`): a step stays, noise goes. Returns them as a grid (h, w; 0
+    off the region) and at the region's points in raster order (M,)."""
     h, w = mask.shape
     grid = np.zeros((h, w))
     q = 0
@@ -442,10 +549,17 @@ def _smoothed_offsets_kernel(off: np.ndarray, mask: np.ndarray, den: np.ndarray)
                 grid[i, j] = off[q]
                 q += 1
     mean = _box5_kernel(grid)
+    vals = np.empty(q)
+    q = 0
     for i in range(h):
         for j in range(w):
-            mean[i, j] = mean[i, j] / den[i, j] if mask[i, j] else 0.0
-    return mean
+            if mask[i, j]:
+                mean[i, j] = mean[i, j] / den[i, j]
+                vals[q] = mean[i, j]
+                q += 1
+            else:
+                mean[i, j] = 0.0
+    return mean, vals
 
 
 @njit(cache=True)

@@ -38,6 +38,7 @@ from rbcdd.normals import NormalsResult, smallest_eigvecs
 from rbcdd.params import SegmentParams
 
 _MERGE_REACH_PX = 6
+_FLOAT64_MAX = float(np.finfo(np.float64).max)
 
 
 @dataclass(frozen=True)
@@ -104,6 +105,18 @@ def _components(
 
 
 @njit(cache=True)
+def _finite(v: float) -> float:
+    """``np.nan_to_num`` of a value cast to float64: NaN as 0, an infinity as the largest
+    float64 of its sign."""
+    x = np.float64(v)
+    if math.isnan(x):
+        return 0.0
+    if math.isinf(x):
+        return _FLOAT64_MAX if x > 0 else -_FLOAT64_MAX
+    return x
+
+
+@njit(cache=True)
 def _grid_growth_kernel(
     pts: np.ndarray,
     nrm: np.ndarray,
@@ -116,6 +129,8 @@ def _grid_growth_kernel(
     """:func:`_passing_edges` and :func:`_components` over the 4-connected grid (as
     organized-cloud segmenters grow), in one pass.
 
+    ``pts`` (h, w, 3; m) and ``nrm`` (h, w, 3) are taken in float64, the normals with NaN as 0
+    (:func:`_finite`), as the edge list's test takes them.
     Edges are visited as the edge list of every right neighbour, then every lower one, row by
     row, would list them, so a point that may not grow joins the same seed's region as
     :func:`_components` makes it: the last one over a passing edge from the smaller index,
@@ -133,12 +148,22 @@ def _grid_growth_kernel(
                 i2, j2 = i + dr, j + dc
                 if not (valid[i, j] and valid[i2, j2]):
                     continue
-                ax, ay, az = nrm[i, j, 0], nrm[i, j, 1], nrm[i, j, 2]
-                bx, by, bz = nrm[i2, j2, 0], nrm[i2, j2, 1], nrm[i2, j2, 2]
+                ax, ay, az = _finite(nrm[i, j, 0]), _finite(nrm[i, j, 1]), _finite(nrm[i, j, 2])
+                bx, by, bz = (
+                    _finite(nrm[i2, j2, 0]),
+                    _finite(nrm[i2, j2, 1]),
+                    _finite(nrm[i2, j2, 2]),
+                )
                 if not ax * bx + ay * by + az * bz > cos_th:
                     continue
-                px, py, pz = pts[i, j, 0], pts[i, j, 1], pts[i, j, 2]
-                dx, dy, dz = pts[i2, j2, 0] - px, pts[i2, j2, 1] - py, pts[i2, j2, 2] - pz
+                px, py, pz = (
+                    np.float64(pts[i, j, 0]),
+                    np.float64(pts[i, j, 1]),
+                    np.float64(pts[i, j, 2]),
+                )
+                dx = np.float64(pts[i2, j2, 0]) - px
+                dy = np.float64(pts[i2, j2, 1]) - py
+                dz = np.float64(pts[i2, j2, 2]) - pz
                 rng = math.sqrt(px * px + py * py + pz * pz)
                 tol = edge_base_m + edge_quad * rng * rng
                 if not (
@@ -452,6 +477,74 @@ def classic_region_growing(
     return labels
 
 
+def _graph_growth(
+    normals: NormalsResult, curv: np.ndarray, node_ok: np.ndarray, params: SegmentParams
+) -> tuple[np.ndarray, int]:
+    """Labels (N,) of classic growth, or of fast growth over the kNN graph with its coplanar
+    merge, and how many merges were made."""
+    pts = normals.points.reshape(-1, 3).astype(np.float64)
+    nrm = np.nan_to_num(normals.normals.reshape(-1, 3).astype(np.float64), copy=False)
+    n = len(pts)
+    if params.mode == "classic":
+        idx = np.flatnonzero(node_ok)
+        sub_nbrs = normals.neighbors
+        if sub_nbrs is None or sub_nbrs.shape[1] != min(params.neighbors, len(idx)):
+            from scipy.spatial import cKDTree
+
+            k = min(params.neighbors, len(idx))
+            _, sub_nbrs = cKDTree(pts[idx]).query(pts[idx], k=k, workers=-1)
+        lab = classic_region_growing(pts[idx], nrm[idx], curv[idx], np.asarray(sub_nbrs), params)
+        labels = np.full(n, -1, dtype=np.int64)
+        labels[idx] = lab
+        return labels.reshape(normals.valid.shape), 0
+    nb = np.asarray(normals.neighbors)
+    a = np.repeat(np.arange(n), nb.shape[1] - 1)
+    b = nb[:, 1:].ravel()
+    keep = node_ok[a] & node_ok[b]
+    a, b = a[keep], b[keep]
+    ok = _passing_edges(pts, nrm, a, b, params, tangent=True)
+    seedable = curv <= params.curvature
+    labels = _components(n, a[ok], b[ok], node_ok, seedable)
+    labels, _ = _relabel(labels.reshape(normals.valid.shape), params.min_region_size)
+    if not (params.merge_coplanar and len(a)):
+        return labels, 0
+    la, lb = labels[a], labels[b]
+    diff = (la != lb) & (la >= 0) & (lb >= 0)
+    pairs = np.unique(
+        np.stack([np.minimum(la[diff], lb[diff]), np.maximum(la[diff], lb[diff])], 1), axis=0
+    )
+    return _merge(pts, labels, pairs, params)
+
+
+def _grid_repairs(
+    normals: NormalsResult, grown: np.ndarray, params: SegmentParams
+) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """The layer splits, coplanar merges and facing layers of an organized scan's grown
+    regions ``grown`` (h, w): the final labels (h, w; int32), the regions' sizes, and how
+    many splits and merges were made."""
+    pts = normals.points
+    labels, sizes = _relabel(grown, params.min_region_size)
+    n_split = n_merged = 0
+    if params.split_layers:
+        labels, n_split = split_layers_grid(pts, normals.normals, labels, params)
+        labels, sizes = _relabel(labels, params.min_region_size)
+    if params.merge_coplanar:
+        labels, n_merged = _merge(pts, labels, _grid_touching_pairs(labels), params)
+        labels, sizes = _relabel(labels, params.min_region_size)
+    if params.facing_layers:
+        labels, n_layers = facing_layers_grid(pts, labels, normals.valid, params)
+        if n_layers:
+            if params.merge_coplanar:
+                # a layer gathered from the left-over points may continue a region beside it
+                # (the leaf's strip above and below a band the normals blended)
+                labels, more = _merge(pts, labels, _grid_touching_pairs(labels), params)
+                n_merged += more
+            labels, sizes = _relabel(labels, params.min_region_size)
+    # labels from _relabel are already numbered by size, so renumbering again would not
+    # change them
+    return labels, sizes, n_split, n_merged
+
+
 def segment_planes(normals: NormalsResult, params: SegmentParams) -> SegmentResult:
     """Segment the normals stage's points into planar regions.
 
@@ -465,73 +558,25 @@ def segment_planes(normals: NormalsResult, params: SegmentParams) -> SegmentResu
         return SegmentResult(
             np.full(valid.shape, -1, np.int32), 0, np.zeros(0, int), params.mode, "no valid points"
         )
-    pts = normals.points.reshape(-1, 3).astype(np.float64)
-    nrm = np.nan_to_num(normals.normals.reshape(-1, 3).astype(np.float64), copy=False)
     curv = np.nan_to_num(normals.curvature.reshape(-1), nan=1.0)
     node_ok = valid.reshape(-1)
-    n = len(pts)
-    if params.mode == "classic":
-        idx = np.flatnonzero(node_ok)
-        sub_nbrs = normals.neighbors
-        if sub_nbrs is None or sub_nbrs.shape[1] != min(params.neighbors, len(idx)):
-            from scipy.spatial import cKDTree
-
-            k = min(params.neighbors, len(idx))
-            _, sub_nbrs = cKDTree(pts[idx]).query(pts[idx], k=k, workers=-1)
-        lab = classic_region_growing(pts[idx], nrm[idx], curv[idx], np.asarray(sub_nbrs), params)
-        labels = np.full(n, -1, dtype=np.int64)
-        labels[idx] = lab
-        a = b = np.zeros(0, dtype=np.int64)
-    elif normals.organized:
-        a = b = np.zeros(0, dtype=np.int64)
+    n_split = n_merged = 0
+    if params.mode == "fast" and normals.organized:
+        # the kernels take the stage's float32 points and normals (NaN as 0) in float64
+        # themselves: a float64 copy of a scan costs more than the arithmetic on it
         labels = _grid_growth_kernel(
-            pts.reshape(*valid.shape, 3),
-            nrm.reshape(*valid.shape, 3),
+            normals.points,
+            normals.normals,
             valid,
             (curv <= params.curvature).reshape(valid.shape),
             math.cos(math.radians(params.smoothness_deg)),
             params.edge_base_m,
             params.edge_quad,
         )
+        labels, sizes, n_split, n_merged = _grid_repairs(normals, labels, params)
     else:
-        nb = np.asarray(normals.neighbors)
-        a = np.repeat(np.arange(n), nb.shape[1] - 1)
-        b = nb[:, 1:].ravel()
-        keep = node_ok[a] & node_ok[b]
-        a, b = a[keep], b[keep]
-        ok = _passing_edges(pts, nrm, a, b, params, tangent=True)
-        seedable = curv <= params.curvature
-        labels = _components(n, a[ok], b[ok], node_ok, seedable)
-    labels, _ = _relabel(labels.reshape(valid.shape), params.min_region_size)
-    n_split = n_merged = 0
-    if params.mode == "fast" and normals.organized:
-        if params.split_layers:
-            labels, n_split = split_layers_grid(
-                pts.reshape(normals.points.shape),
-                nrm.reshape(normals.normals.shape).astype(normals.normals.dtype),  # NaN as 0
-                labels,
-                params,
-            )
-            labels, _ = _relabel(labels, params.min_region_size)
-        if params.merge_coplanar:
-            labels, n_merged = _merge(pts, labels, _grid_touching_pairs(labels), params)
-            labels, _ = _relabel(labels, params.min_region_size)
-        if params.facing_layers:
-            labels, n_layers = facing_layers_grid(normals.points, labels, valid, params)
-            if params.merge_coplanar and n_layers:
-                # a layer gathered from the left-over points may continue a region beside it
-                # (the leaf's strip above and below a band the normals blended)
-                labels, more = _merge(pts, labels, _grid_touching_pairs(labels), params)
-                n_merged += more
-    elif params.mode == "fast" and params.merge_coplanar and len(a):
-        la, lb = labels[a], labels[b]
-        diff = (la != lb) & (la >= 0) & (lb >= 0)
-        pairs = np.unique(
-            np.stack([np.minimum(la[diff], lb[diff]), np.maximum(la[diff], lb[diff])], 1), axis=0
-        )
-        labels, n_merged = _merge(pts, labels, pairs, params)
-        labels, _ = _relabel(labels, params.min_region_size)
-    labels, sizes = _relabel(labels, params.min_region_size)
+        labels, n_merged = _graph_growth(normals, curv, node_ok, params)
+        labels, sizes = _relabel(labels, params.min_region_size)
     count = len(sizes)
     reason = "" if count else f"no region reached min_region_size ({params.min_region_size} points)"
     return SegmentResult(

@@ -8,8 +8,15 @@ import math
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy import ndimage
 
-from rbcdd.layers import _otsu, facing_layers_grid, split_layers_grid
+from rbcdd.layers import (
+    _facing_kernel,
+    _left_over_kernel,
+    _otsu,
+    facing_layers_grid,
+    split_layers_grid,
+)
 from rbcdd.params import SegmentParams
 
 
@@ -133,3 +140,67 @@ def test_a_wide_wall_whose_normals_are_off_is_not_cut_in_two_with_robust_layers(
     near = SegmentParams(robust_beyond_m=20.0)
     _, splits = split_layers_grid(pts, nrm, np.zeros(pts.shape[:2], int), near)
     assert splits == 1  # along the median alone (the default within 3.5 m): cut in two
+
+
+def _facing_reference(
+    idx: np.ndarray, xp: np.ndarray, tp: np.ndarray, labels: np.ndarray, min_size: int
+) -> tuple[np.ndarray, int]:
+    """The facing layers' peak loop as numpy and scipy compute it, for :func:`_facing_kernel`."""
+    unspent = np.ones(len(idx), dtype=bool)
+    out = labels.copy()
+    flat_out = out.ravel()
+    next_id, added = int(out.max()) + 1, 0
+    for _ in range(12):
+        xs = xp[unspent]
+        if len(xs) < min_size:
+            break
+        hist, edges = np.histogram(xs, bins=np.arange(xs.min(), xs.max() + 0.01, 0.005))
+        hist = np.convolve(hist, np.ones(3), mode="same")
+        k = int(np.argmax(hist))
+        if hist[k] < min_size:
+            break
+        dist = np.abs(xp - float(edges[k] + 0.0025))
+        near = unspent & (dist < tp)
+        unspent &= ~near
+        t = float(np.median(tp[near])) if near.any() else 0.005
+        core = int((dist < 0.5 * t).sum())
+        shoulder = int(((dist >= 0.5 * t) & (dist < 1.5 * t)).sum())
+        if core < 1.5 * shoulder or near.sum() < min_size:
+            continue
+        crop = np.zeros(labels.shape, dtype=bool)
+        crop.ravel()[idx[near]] = True
+        comp, _ = ndimage.label(crop, structure=np.ones((3, 3)))
+        lab = comp.ravel()[idx[near]]
+        for c in np.flatnonzero(np.bincount(lab) >= min_size):
+            if c:
+                flat_out[idx[near][lab == c]] = next_id
+                next_id, added = next_id + 1, added + 1
+    return out, added
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_facing_kernel_is_the_numpy_peak_loop(seed: int) -> None:
+    # several oblique layers of constant x in patches, a slanted surface and clutter, some of
+    # it labelled already
+    rng = np.random.default_rng(seed)
+    h, w = 40, 60
+    layer = rng.integers(0, 4, size=(h, w))
+    x = np.choose(layer, [0.8, 0.85, 1.1, 0.0]) + rng.normal(0.0, 0.002, (h, w))
+    x[layer == 3] = rng.uniform(0.7, 1.2, int((layer == 3).sum()))
+    x[:, :8] = np.linspace(0.8, 1.0, 8)
+    blocks = rng.integers(0, 2, size=(4, 6)).astype(bool)
+    x[np.kron(blocks, np.ones((10, 10), bool))] = 0.9 + rng.normal(0.0, 0.001)
+    cols = np.arange(w)
+    pts = np.stack([x, np.broadcast_to(-2.0 - 0.01 * cols, (h, w)), rng.normal(0, 1, (h, w))], -1)
+    labels = np.where(rng.random((h, w)) < 0.2, rng.integers(0, 3, (h, w)), -1).astype(np.int32)
+    valid = rng.random((h, w)) < 0.95
+    params = SegmentParams()
+    idx, xp, tp = _left_over_kernel(
+        pts, labels, valid, params.edge_base_m, params.edge_quad, math.cos(math.radians(55.0))
+    )
+    for min_size in (5, 20, 60):
+        got, n_got = _facing_kernel(idx, xp, tp, labels, min_size)
+        want, n_want = _facing_reference(idx, xp, tp, labels, min_size)
+        assert n_got == n_want
+        np.testing.assert_array_equal(got, want)

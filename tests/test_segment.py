@@ -207,6 +207,17 @@ def test_grid_growth_is_the_components_of_the_passing_edge_list(curvature: float
         params.edge_base_m,
         params.edge_quad,
     )
+    # the stage's own float32 points and normals (NaN where invalid) grow the same regions
+    raw = _grid_growth_kernel(
+        normals.points,
+        normals.normals,
+        valid,
+        seedable.reshape(valid.shape),
+        math.cos(math.radians(params.smoothness_deg)),
+        params.edge_base_m,
+        params.edge_quad,
+    )
+    np.testing.assert_array_equal(raw, got)
     if curvature < 1.0:
         assert 0 < (~seedable & valid.ravel()).sum() < valid.sum()  # both kinds of points
     # the same regions, numbered alike once renumbered by size
