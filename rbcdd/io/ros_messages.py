@@ -196,6 +196,12 @@ def pointcloud2_points(msg: Any) -> tuple[np.ndarray, np.ndarray | None]:
             f"({width} x {point_step} = {width * point_step} bytes)"
         )
     data = _buffer(msg.data)
+    if data.ctypes.data % 8:
+        # a message's data sits where its bytes fell in the bag: reading fields from unaligned
+        # memory takes numpy about twice as long as copying them to aligned memory first
+        aligned = np.empty(len(data) // 8 + 1, dtype=np.float64).view(np.uint8)[: len(data)]
+        aligned[:] = data
+        data = aligned
     if len(data) < height * row_step:
         raise ScanError(
             f"PointCloud2 data is truncated: {len(data)} of {height * row_step} bytes "
