@@ -31,6 +31,7 @@ from rbcdd.segment import SegmentResult
 _EVAL_POINTS = 800
 _BATCH = 16
 _CONFIDENCE_LOG = float(np.log(1e-3))
+_BIG = float(np.finfo(np.float64).max)
 _MAX_ADAPTIVE_M = 0.12
 # planes whose normals are within this angle are parallel layers for the grow-back: between two
 # set further apart than the inlier distance, a point goes to the nearer
@@ -183,6 +184,7 @@ def ransac_plane(
     iterations: int,
     rng: np.random.Generator,
     point_normals: np.ndarray | None = None,
+    rows: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
     """Best plane of (M, 3) points by RANSAC: ``(unit normal, offset)``.
 
@@ -192,9 +194,13 @@ def ransac_plane(
     after ``iterations``. With ``point_normals`` each hypothesis is one point and its normal
     (k = 1): on quantized depth, planes through three points lock onto the staircase's edges
     and tilt, while the window normals see through it.
+
+    ``point_normals`` are (M, 3), one per point, or, with ``rows`` (M,) int64, (N, 3) of which
+    point i's is ``point_normals[rows[i]]`` (so that a caller need not gather them all for the
+    few hypotheses drawn); they are read as ``np.nan_to_num`` of their float64 values.
     """
     if point_normals is not None:
-        return _ransac_oriented(pts, point_normals, threshold, iterations, rng)
+        return _ransac_oriented(pts, point_normals, rows, threshold, iterations, rng)
     m = len(pts)
     sample = pts if m <= _EVAL_POINTS else pts[rng.choice(m, _EVAL_POINTS, replace=False)]
     best_n, best_off, best_score = None, 0.0, -1
@@ -229,15 +235,23 @@ def ransac_plane(
 
 
 def _ransac_oriented(
-    pts: np.ndarray, nrm: np.ndarray, threshold: float, iterations: int, rng: np.random.Generator
+    pts: np.ndarray,
+    nrm: np.ndarray,
+    rows: np.ndarray | None,
+    threshold: float,
+    iterations: int,
+    rng: np.random.Generator,
 ) -> tuple[np.ndarray, float]:
     m = len(pts)
-    sample = pts if m <= _EVAL_POINTS else pts[rng.choice(m, _EVAL_POINTS, replace=False)]
+    pts = np.ascontiguousarray(pts, dtype=np.float64)
+    sample = pts
+    if m > _EVAL_POINTS:
+        sample = _take_rows_kernel(pts, rng.choice(m, _EVAL_POINTS, replace=False))
     pick = rng.integers(0, m, size=min(iterations, 64))
     normal, offset, found = _best_oriented(
-        np.ascontiguousarray(sample, dtype=np.float64),
-        np.ascontiguousarray(pts[pick], dtype=np.float64),
-        np.ascontiguousarray(nrm[pick], dtype=np.float64),
+        sample,
+        _take_rows_kernel(pts, pick),
+        _take_normals_kernel(np.ascontiguousarray(nrm), pick if rows is None else rows[pick], _BIG),
         threshold,
     )
     if not found:
@@ -275,10 +289,11 @@ def _best_oriented(
     return best_n, best_off, best >= 0
 
 
-def _neighbour_pairs(
-    idx: np.ndarray, shape: tuple[int, ...], local: np.ndarray | None = None
+def _neighbour_diffs(
+    idx: np.ndarray, res: np.ndarray, shape: tuple[int, ...], local: np.ndarray | None = None
 ) -> np.ndarray:
-    """(P, 2) local indices of right and down grid neighbours within the sorted flat ``idx``.
+    """(P,) ``|res[i] - res[j]|`` over the right, then the down, grid neighbours (i, j) within
+    the sorted flat ``idx``, ``res`` (len(idx),) being values at those points, in that order.
 
     ``local``, (h * w + w,) int64 all -1, is scratch space that a caller making many calls
     can lend (it is left all -1 again).
@@ -286,40 +301,65 @@ def _neighbour_pairs(
     h, w = shape[0], shape[1]
     if local is None:
         local = np.full(h * w + w, -1, dtype=np.int64)
-    return _neighbour_pairs_kernel(np.ascontiguousarray(idx, dtype=np.int64), h, w, local)
+    return _neighbour_diffs_kernel(
+        np.ascontiguousarray(idx, dtype=np.int64),
+        np.ascontiguousarray(res, dtype=np.float64),
+        h,
+        w,
+        local,
+    )
 
 
 @njit(cache=True)
-def _neighbour_pairs_kernel(idx: np.ndarray, h: int, w: int, local: np.ndarray) -> np.ndarray:
-    # local index of every grid point (-1 outside idx), one slot past the end for the last row
+def _row_of(f: int, w: int, row: int) -> int:
+    """Grid row of flat index ``f`` (row length ``w``), given ``row``, that of the index
+    before: the same row again needs no division (64-bit division is slow, and flat
+    indices in ascending order change row seldom)."""
+    if row * w <= f < (row + 1) * w:
+        return row
+    return f // w
+
+
+@njit(cache=True)
+def _neighbour_diffs_kernel(
+    idx: np.ndarray, res: np.ndarray, h: int, w: int, local: np.ndarray
+) -> np.ndarray:
+    """:func:`_neighbour_diffs`: ``local`` gets the local index of every grid point (-1
+    outside ``idx``; one row's slack past the end for the last row), and is reset."""
     m = idx.shape[0]
     for i in range(m):
         local[idx[i]] = i
-    out = np.empty((2 * m, 2), dtype=np.int64)
+    out = np.empty(2 * m)
     k = 0
+    row = 0
     for i in range(m):  # right neighbours first, then lower ones, as the pairs are listed
-        if idx[i] % w < w - 1 and local[idx[i] + 1] >= 0:
-            out[k, 0], out[k, 1] = i, local[idx[i] + 1]
-            k += 1
+        row = _row_of(idx[i], w, row)
+        if idx[i] - row * w < w - 1:
+            j = local[idx[i] + 1]
+            if j >= 0:
+                out[k] = abs(res[i] - res[j])
+                k += 1
     for i in range(m):
-        if idx[i] < (h - 1) * w and local[idx[i] + w] >= 0:
-            out[k, 0], out[k, 1] = i, local[idx[i] + w]
-            k += 1
+        if idx[i] < (h - 1) * w:
+            j = local[idx[i] + w]
+            if j >= 0:
+                out[k] = abs(res[i] - res[j])
+                k += 1
     for i in range(m):
         local[idx[i]] = -1
     return out[:k].copy()
 
 
-def _noise_sigma(res: np.ndarray, pairs: np.ndarray) -> float | None:
-    """Depth noise (m) from residual differences between grid neighbours.
+def _noise_sigma(d: np.ndarray) -> float | None:
+    """Depth noise (m) from the (P,) residual differences ``d`` between grid neighbours
+    (:func:`_neighbour_diffs`); None for fewer than 20.
 
     A second parallel layer (a recess) changes neighbour differences only along its edge, so
     it does not inflate this estimate the way the residuals' own spread would; the largest 5%
     of differences (edges) are left out.
     """
-    if len(pairs) < 20:
+    if len(d) < 20:
         return None
-    d = np.abs(res[pairs[:, 0]] - res[pairs[:, 1]])
     keep = max(1, int(0.95 * len(d)))
     d = np.partition(d, keep - 1)[:keep]  # the smallest ``keep``, in no particular order
     return float(np.sqrt(np.mean(d * d) / 2.0))
@@ -328,26 +368,32 @@ def _noise_sigma(res: np.ndarray, pairs: np.ndarray) -> float | None:
 def _extract(
     pts: np.ndarray,
     nrm: np.ndarray | None,
+    idx: np.ndarray,
     params: PlaneParams,
     rng: np.random.Generator,
-    pairs: np.ndarray | None,
+    grid: tuple[tuple[int, ...], np.ndarray] | None,
 ) -> tuple[np.ndarray, np.ndarray, float, float] | None:
-    """One plane from ``pts``: ``(inlier mask, normal, offset, threshold)`` or None.
+    """One plane from ``pts`` (M, 3): ``(inlier mask, normal, offset, threshold)`` or None.
 
-    ``pairs`` (grid neighbour pairs of ``pts``) lets the inlier distance adapt to the noise.
+    ``nrm`` (N, 3) are the normals of all points, ``pts`` being those at the flat indices
+    ``idx`` (M,). ``grid`` (the grid's shape and scratch for :func:`_neighbour_diffs`) lets
+    the inlier distance adapt to the noise.
     """
     threshold = params.distance_m
-    n, off = ransac_plane(pts, threshold, params.iterations, rng, nrm)
-    inl = np.abs(pts @ n + off) < threshold
-    if params.adaptive and pairs is not None and inl.sum() >= 3:
+    n, off = ransac_plane(pts, threshold, params.iterations, rng, nrm, idx)
+    res = pts @ n + off
+    inl = np.abs(res) < threshold
+    if params.adaptive and grid is not None and np.count_nonzero(inl) >= 3:
         n, off, _, _ = fit_plane_lsq(pts, inl)
-        sigma = _noise_sigma(pts @ n + off, pairs)
+        res = pts @ n + off
+        sigma = _noise_sigma(_neighbour_diffs(idx, res, *grid))
         if sigma is not None:
             threshold = min(max(params.distance_m, 3.0 * sigma), _MAX_ADAPTIVE_M)
             if threshold > params.distance_m:
-                n, off = ransac_plane(pts, threshold, params.iterations, rng, nrm)
-        inl = np.abs(pts @ n + off) < threshold
-    if inl.sum() < params.min_points:
+                n, off = ransac_plane(pts, threshold, params.iterations, rng, nrm, idx)
+                res = pts @ n + off
+        inl = np.abs(res) < threshold
+    if np.count_nonzero(inl) < params.min_points:
         return None
     n, off, _, _ = fit_plane_lsq(pts, inl)
     inl = np.abs(pts @ n + off) < threshold
@@ -390,7 +436,7 @@ def _grow_back(
                 min(sl[1].stop + reach, w),
             )
     _grow_back_kernel(
-        np.ascontiguousarray(points, dtype=np.float64),
+        np.ascontiguousarray(points),  # float32 or float64, read as float64
         np.ascontiguousarray(valid),
         out,
         boxes,
@@ -401,20 +447,6 @@ def _grow_back(
         np.array([p.n_points for p in planes], dtype=np.int64),
         reach,
     )
-    return out
-
-
-@njit(cache=True)
-def _dilate_rows(mask: np.ndarray, reach: int) -> np.ndarray:
-    """(h, w) bool: cells with a True of ``mask`` within ``reach`` cells along their row."""
-    h, w = mask.shape
-    out = np.zeros((h, w), dtype=np.bool_)
-    run = np.zeros(w + 1, dtype=np.int64)
-    for a in range(h):
-        for b in range(w):
-            run[b + 1] = run[b] + mask[a, b]
-        for b in range(w):
-            out[a, b] = run[min(b + reach + 1, w)] - run[max(b - reach, 0)] > 0
     return out
 
 
@@ -452,7 +484,8 @@ def _grow_back_kernel(
     """:func:`_grow_back` on ``out`` in place, plane after plane in the order given.
 
     Within each plane's box: the claimable points (:func:`_grow_back`'s rule) within
-    ``reach`` (chessboard) of its own points, reached from them by 8-connected steps.
+    ``reach`` (chessboard) of its own points, reached from them by 8-connected steps, that
+    is, flooded from those that touch its points through the others.
     """
     size_of = np.zeros(out.max() + 2, dtype=np.int64)  # plane id -> inliers, for "smaller"
     normal_of = np.zeros((out.max() + 2, 3))  # plane id -> normal and offset
@@ -471,10 +504,17 @@ def _grow_back_kernel(
         off, thr, size = offsets[i], thresholds[i], sizes[i]
         own = np.zeros((bh, bw), dtype=np.bool_)
         claim = np.zeros((bh, bw), dtype=np.bool_)
+        # own points in the rectangle above and left of each cell (a summed-area table)
+        sat = np.zeros((bh + 1, bw + 1), dtype=np.int32)
+        claim_a = np.empty(bh * bw, dtype=np.int64)  # the claimable cells, listed
+        claim_b = np.empty(bh * bw, dtype=np.int64)
         n_own = n_claim = 0
         for a in range(bh):
+            run = 0
             for b in range(bw):
                 lab = out[r0 + a, c0 + b]
+                run += lab == pid
+                sat[a + 1, b + 1] = sat[a, b + 1] + run
                 if lab == pid:
                     own[a, b] = True
                     n_own += 1
@@ -506,32 +546,46 @@ def _grow_back_kernel(
                                 )
                     if ok:
                         claim[a, b] = True
+                        claim_a[n_claim], claim_b[n_claim] = a, b
                         n_claim += 1
         if n_own == 0 or n_claim == 0:
             continue
-        # own points within reach along each row, then along each column (a square dilation)
-        near = _dilate_rows(_dilate_rows(own, reach).T, reach).T
-        # flood from the plane's points through the claimable points near it
-        stack = np.empty(bh * bw, dtype=np.int64)
+        # keep the claimable cells within reach (chessboard) of own points (those in the
+        # square round them, by the table); the ones among them touching own points seed the
+        # flood, which takes the rest connected to them (as a flood from all own points
+        # would, looking at far fewer cells)
+        stack_a = np.empty(n_claim, dtype=np.int64)
+        stack_b = np.empty(n_claim, dtype=np.int64)
         top = 0
-        seen = own.copy()
-        for a in range(bh):
-            for b in range(bw):
-                if own[a, b]:
-                    stack[top] = a * bw + b
-                    top += 1
+        for k in range(n_claim):
+            a, b = claim_a[k], claim_b[k]
+            lo_a, hi_a = max(a - reach, 0), min(a + reach + 1, bh)
+            lo_b, hi_b = max(b - reach, 0), min(b + reach + 1, bw)
+            if sat[hi_a, hi_b] - sat[lo_a, hi_b] - sat[hi_a, lo_b] + sat[lo_a, lo_b] == 0:
+                claim[a, b] = False
+        for k in range(n_claim):
+            a, b = claim_a[k], claim_b[k]
+            if not claim[a, b]:
+                continue
+            touches = False
+            for a2 in range(max(a - 1, 0), min(a + 2, bh)):
+                for b2 in range(max(b - 1, 0), min(b + 2, bw)):
+                    touches = touches or own[a2, b2]
+            if touches:
+                claim[a, b] = False  # taken: not to be reached again
+                out[r0 + a, c0 + b] = pid
+                stack_a[top], stack_b[top] = a, b
+                top += 1
         while top > 0:
             top -= 1
-            a, b = stack[top] // bw, stack[top] % bw
-            for da in range(-1, 2):
-                for db in range(-1, 2):
-                    a2, b2 = a + da, b + db
-                    if 0 <= a2 < bh and 0 <= b2 < bw and not seen[a2, b2]:
-                        if claim[a2, b2] and near[a2, b2]:
-                            seen[a2, b2] = True
-                            out[r0 + a2, c0 + b2] = pid
-                            stack[top] = a2 * bw + b2
-                            top += 1
+            a, b = stack_a[top], stack_b[top]
+            for a2 in range(max(a - 1, 0), min(a + 2, bh)):
+                for b2 in range(max(b - 1, 0), min(b + 2, bw)):
+                    if claim[a2, b2]:
+                        claim[a2, b2] = False
+                        out[r0 + a2, c0 + b2] = pid
+                        stack_a[top], stack_b[top] = a2, b2
+                        top += 1
 
 
 def fit_planes(
@@ -548,11 +602,9 @@ def fit_planes(
     shape = segments.labels.shape
     if segments.n_regions == 0:
         return PlanesResult((), np.full(shape, -1, np.int32), segments.reason or "no regions")
-    pts, nrm_all = _as_float64_kernel(
-        np.ascontiguousarray(normals.points).reshape(-1, 3),
-        np.ascontiguousarray(normals.normals).reshape(-1, 3),
-        np.finfo(np.float64).max,
-    )
+    # as stored (float32): the kernels read them as float64, and gather only what they use
+    pts = np.ascontiguousarray(normals.points).reshape(-1, 3)
+    nrm_all = np.ascontiguousarray(normals.normals).reshape(-1, 3)
     order, bounds = group_by_label(segments.labels, segments.n_regions)
     labels = np.full(len(pts), -1, dtype=np.int32)
     found: list[tuple[int, np.ndarray, float, float, np.ndarray]] = []
@@ -563,16 +615,20 @@ def fit_planes(
         for _ in range(params.max_planes_per_region):
             if len(idx) < params.min_points:
                 break
-            pairs = _neighbour_pairs(idx, shape, scratch) if normals.organized else None
             got = _extract(
-                pts[idx], nrm_all[idx] if params.use_normals else None, params, rng, pairs
+                _take_rows_kernel(pts, idx),
+                nrm_all if params.use_normals else None,
+                idx,
+                params,
+                rng,
+                (shape, scratch) if normals.organized else None,
             )
             if got is None:
                 break
             inl, n, off, thr = got
             members = idx[inl]
             if normals.organized:
-                members = _largest_parts(members, shape, params.min_points)
+                members = _largest_parts(members, shape, params.min_points, scratch)
             if len(members) >= params.min_points:
                 found.append((r, n, off, thr, members))
             idx = idx[~inl]
@@ -580,7 +636,7 @@ def fit_planes(
     planes: list[Plane] = []
     for pid, (r, n, off, thr, members) in enumerate(found):
         labels[members] = pid
-        on = pts[members]
+        on = _take_rows_kernel(pts, members)
         c, _ = _mean_and_scatter(on, np.ones(len(on), dtype=bool))
         rms = float(np.sqrt(np.mean((on @ n + off) ** 2)))
         planes.append(Plane(pid, r, n, off, c, len(members), rms, thr))
@@ -595,24 +651,26 @@ def fit_planes(
 
 
 @njit(cache=True)
-def _as_float64_kernel(
-    points: np.ndarray, normals: np.ndarray, big: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Double-precision copies of the (N, 3) points and normals, in one pass: the normals
-    with NaN made 0 and infinities ``± big`` (the largest double), as ``np.nan_to_num``."""
-    n = points.shape[0]
-    pts = np.empty((n, 3))
-    nrm = np.empty((n, 3))
-    for i in range(n):
+def _take_rows_kernel(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``a[rows]`` as float64 for (N, 3) ``a`` and (M,) int64 ``rows``: (M, 3), C-contiguous."""
+    out = np.empty((rows.shape[0], 3))
+    for i in range(rows.shape[0]):
+        j = rows[i]
+        out[i, 0], out[i, 1], out[i, 2] = a[j, 0], a[j, 1], a[j, 2]
+    return out
+
+
+@njit(cache=True)
+def _take_normals_kernel(a: np.ndarray, rows: np.ndarray, big: float) -> np.ndarray:
+    """``np.nan_to_num(a[rows].astype(np.float64))`` for (N, 3) ``a`` and (M,) int64 ``rows``:
+    (M, 3), NaN made 0 and infinities ``± big`` (the largest double)."""
+    out = np.empty((rows.shape[0], 3))
+    for i in range(rows.shape[0]):
         for k in range(3):
-            pts[i, k] = points[i, k]
-            v = float(normals[i, k])
-            if np.isnan(v):
-                v = 0.0
-            elif np.isinf(v):
-                v = big if v > 0 else -big
-            nrm[i, k] = v
-    return pts, nrm
+            v = float(a[rows[i], k])
+            v = 0.0 if v != v else v
+            out[i, k] = min(max(v, -big), big)
+    return out
 
 
 def _recount(
@@ -658,29 +716,34 @@ def _label_sums(flat: np.ndarray, pts: np.ndarray, n: int) -> tuple[np.ndarray, 
     return counts, sums
 
 
-def _largest_parts(members: np.ndarray, shape: tuple[int, ...], min_points: int) -> np.ndarray:
-    """Keep the grid-connected parts of an inlier set that are at least ``min_points`` big."""
-    sizes = _part_sizes(np.ascontiguousarray(members, dtype=np.int64), shape[1])
+def _largest_parts(
+    members: np.ndarray, shape: tuple[int, ...], min_points: int, local: np.ndarray | None = None
+) -> np.ndarray:
+    """Keep the grid-connected parts of an inlier set that are at least ``min_points`` big.
+
+    ``local``, (h * w,) or longer int64 all -1, is scratch space a caller can lend (it is
+    left all -1 again).
+    """
+    if local is None:
+        local = np.full(shape[0] * shape[1], -1, dtype=np.int64)
+    sizes = _part_sizes(np.ascontiguousarray(members, dtype=np.int64), shape[0], shape[1], local)
     if len(sizes) == 0 or sizes[0] == len(members):  # one part: kept whole, whatever its size
         return members
     return members[sizes >= min_points]
 
 
 @njit(cache=True)
-def _part_sizes(members: np.ndarray, w: int) -> np.ndarray:
-    """Size of the 8-connected part of the grid points ``members`` (flat indices, width
-    ``w``) that each of them belongs to."""
+def _part_sizes(members: np.ndarray, h: int, w: int, local: np.ndarray) -> np.ndarray:
+    """Size of the 8-connected part of the grid points ``members`` (distinct flat indices
+    into an (h, w) grid) that each of them belongs to; ``local`` (h * w,) or longer, all -1,
+    holds each member's index at its grid point meanwhile and is reset."""
     m = members.shape[0]
-    if m == 0:
-        return np.zeros(0, dtype=np.int64)
-    r0, r1, c0, c1 = members[0] // w, members[0] // w, members[0] % w, members[0] % w
+    rows = np.empty(m, dtype=np.int64)
+    row = 0
     for i in range(m):
-        r, c = members[i] // w, members[i] % w
-        r0, r1, c0, c1 = min(r0, r), max(r1, r), min(c0, c), max(c1, c)
-    bh, bw = r1 - r0 + 1, c1 - c0 + 1
-    slot = np.full((bh, bw), -1, dtype=np.int64)  # member index at each pixel of the box
-    for i in range(m):
-        slot[members[i] // w - r0, members[i] % w - c0] = i
+        local[members[i]] = i
+        row = _row_of(members[i], w, row)
+        rows[i] = row
     part = np.full(m, -1, dtype=np.int64)
     sizes = np.zeros(m, dtype=np.int64)
     stack = np.empty(m, dtype=np.int64)
@@ -696,16 +759,19 @@ def _part_sizes(members: np.ndarray, w: int) -> np.ndarray:
             top -= 1
             i = stack[top]
             size += 1
-            a, b = members[i] // w - r0, members[i] % w - c0
+            a = rows[i]
+            b = members[i] - a * w
             for da in range(-1, 2):
                 for db in range(-1, 2):
                     a2, b2 = a + da, b + db
-                    if 0 <= a2 < bh and 0 <= b2 < bw:
-                        j = slot[a2, b2]
+                    if 0 <= a2 < h and 0 <= b2 < w:
+                        j = local[a2 * w + b2]
                         if j >= 0 and part[j] < 0:
                             part[j] = n_parts
                             stack[top] = j
                             top += 1
         sizes[n_parts] = size
         n_parts += 1
+    for i in range(m):
+        local[members[i]] = -1
     return sizes[part]

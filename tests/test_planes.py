@@ -19,7 +19,7 @@ from rbcdd.planes import (
     _grow_back,
     _label_sums,
     _largest_parts,
-    _neighbour_pairs,
+    _neighbour_diffs,
     fit_plane_lsq,
     fit_planes,
     group_by_label,
@@ -147,15 +147,17 @@ def test_lsq_on_a_mask_is_lsq_on_the_masked_points() -> None:
     assert 0.008 < rms < 0.012
 
 
-def test_neighbour_pairs_of_a_grid_patch_with_lent_scratch() -> None:
+def test_neighbour_diffs_of_a_grid_patch_with_lent_scratch() -> None:
     shape = (4, 5)
     idx = np.array([0, 1, 2, 5, 6, 9, 19])  # a 3-2 staircase, a right-edge point, the last
+    res = np.array([0.5, -0.25, 2.0, 1.0, 0.125, 7.0, 3.0])
     scratch = np.full(4 * 5 + 5, -1, dtype=np.int64)
-    got = _neighbour_pairs(idx, shape, scratch)
+    got = _neighbour_diffs(idx, res, shape, scratch)
     # right: 0-1, 1-2, 5-6; down: 0-5, 1-6 (local indices); 9 and 19 have no neighbour in idx
-    np.testing.assert_array_equal(got, [[0, 1], [1, 2], [3, 4], [0, 3], [1, 4]])
+    pairs = np.array([[0, 1], [1, 2], [3, 4], [0, 3], [1, 4]])
+    np.testing.assert_array_equal(got, np.abs(res[pairs[:, 0]] - res[pairs[:, 1]]))
     assert (scratch == -1).all()
-    np.testing.assert_array_equal(_neighbour_pairs(idx, shape), got)
+    np.testing.assert_array_equal(_neighbour_diffs(idx, res, shape), got)
 
 
 def _grow_back_with_ndimage(
