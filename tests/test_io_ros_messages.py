@@ -235,6 +235,39 @@ def test_float64_beyond_float32_and_infinities_are_no_return() -> None:
     assert np.isnan(got[:2, 0]).all() and got[2, 0] == 1.0
 
 
+def test_float32_clouds_on_word_boundaries_read_as_their_fields_say(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import rbcdd.io.ros_messages as rm
+
+    # x, y, z float32 at 8, 4, 16 (not in order), a 24-byte point, rows padded by 8 bytes,
+    # infinities and NaNs among them, and the data starting off an 8-byte boundary
+    height, width, point_step, row_step = 3, 5, 24, 5 * 24 + 8
+    rng = np.random.default_rng(2)
+    want = rng.normal(size=(height, width, 3)).astype(np.float32)
+    want[0, 1, 2], want[2, 4, 0], want[1, 1] = np.inf, -np.inf, np.nan
+    raw = np.frombuffer(rng.bytes(height * row_step), dtype=np.uint8).copy()
+    for r in range(height):
+        for c in range(width):
+            at = r * row_step + c * point_step
+            for value, offset in zip(want[r, c], (8, 4, 16), strict=True):  # x, y, z
+                raw[at + offset : at + offset + 4] = np.frombuffer(
+                    np.float32(value).tobytes(), np.uint8
+                )
+    fields = [field("y", 4, 7), field("x", 8, 7), field("z", 16, 7)]
+    shifted = np.empty(len(raw) + 3, dtype=np.uint8)[3:]
+    shifted[:] = raw
+    expected = want.copy()
+    expected[np.isinf(expected)] = np.nan
+    for data in (raw, shifted):
+        got, _ = pointcloud2_points(cloud_msg(fields, height, width, point_step, row_step, data))
+        np.testing.assert_array_equal(got, expected)
+    # the same through numpy's structured view, which other layouts take
+    monkeypatch.setattr(rm, "_NATIVE", "?")
+    got, _ = pointcloud2_points(cloud_msg(fields, height, width, point_step, row_step, shifted))
+    np.testing.assert_array_equal(got, expected)
+
+
 def test_an_empty_cloud_decodes_to_no_points() -> None:
     fields = [field("x", 0, 7), field("y", 4, 7), field("z", 8, 7)]
     got, rgb = pointcloud2_points(cloud_msg(fields, 1, 0, 16, 0, b""))

@@ -36,10 +36,12 @@ from __future__ import annotations
 
 import math
 import struct
+import sys
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numba import njit
 
 from rbcdd.errors import ScanError
 from rbcdd.io.depth import (
@@ -136,6 +138,26 @@ POINT_STEP = 16
 """Bytes per point in the clouds :func:`points_pointcloud2` writes."""
 
 
+_NATIVE = "<" if sys.byteorder == "little" else ">"
+
+
+@njit(cache=True)
+def _float32_xyz_kernel(
+    words: np.ndarray, height: int, width: int, row: int, step: int, ox: int, oy: int, oz: int
+) -> np.ndarray:
+    """(height, width, 3) float32 x, y, z read from a cloud's data as float32 words (rows
+    ``row`` words apart, points ``step``, the fields at ``ox``, ``oy``, ``oz``), an infinite
+    coordinate set to NaN."""
+    out = np.empty((height, width, 3), dtype=np.float32)
+    for r in range(height):
+        for c in range(width):
+            at = r * row + c * step
+            for k, o in enumerate((ox, oy, oz)):
+                v = words[at + o]
+                out[r, c, k] = np.nan if np.isinf(v) else v
+    return out
+
+
 def pointcloud2_points(msg: Any) -> tuple[np.ndarray, np.ndarray | None]:
     """Decode a ``sensor_msgs/PointCloud2``'s points and colours.
 
@@ -196,12 +218,6 @@ def pointcloud2_points(msg: Any) -> tuple[np.ndarray, np.ndarray | None]:
             f"({width} x {point_step} = {width * point_step} bytes)"
         )
     data = _buffer(msg.data)
-    if data.ctypes.data % 8:
-        # a message's data sits where its bytes fell in the bag: reading fields from unaligned
-        # memory takes numpy about twice as long as copying them to aligned memory first
-        aligned = np.empty(len(data) // 8 + 1, dtype=np.float64).view(np.uint8)[: len(data)]
-        aligned[:] = data
-        data = aligned
     if len(data) < height * row_step:
         raise ScanError(
             f"PointCloud2 data is truncated: {len(data)} of {height * row_step} bytes "
@@ -213,6 +229,15 @@ def pointcloud2_points(msg: Any) -> tuple[np.ndarray, np.ndarray | None]:
     if height * width == 0:
         empty = np.empty((*shape, 3), dtype=np.float32)
         return empty, (np.empty((*shape, 3), dtype=np.uint8) if colour else None)
+    fast = order == _NATIVE and all(fields[a][1] == _FLOAT32 for a in "xyz")
+    steps = [fields[a][0] for a in "xyz"] + [point_step, row_step]
+    fast = fast and all(v % 4 == 0 for v in steps)
+    if data.ctypes.data % 8 and (colour or not fast):
+        # a message's data sits where its bytes fell in the bag: reading fields from unaligned
+        # memory takes numpy about twice as long as copying them to aligned memory first
+        aligned = np.empty(len(data) // 8 + 1, dtype=np.float64).view(np.uint8)[: len(data)]
+        aligned[:] = data
+        data = aligned
     names = ["x", "y", "z"]
     formats = [order + POINTFIELD_TYPES[fields[a][1]] for a in names]
     offsets = [fields[a][0] for a in names]
@@ -226,11 +251,17 @@ def pointcloud2_points(msg: Any) -> tuple[np.ndarray, np.ndarray | None]:
     points = np.ndarray(
         (height, width), dtype=record, buffer=data, strides=(row_step, point_step)
     ).reshape(shape)
-    xyz = np.empty((*shape, 3), dtype=np.float32)
-    with np.errstate(over="ignore", invalid="ignore"):  # float64 beyond float32: no return
-        for i, axis in enumerate("xyz"):
-            xyz[..., i] = points[axis]
-    np.copyto(xyz, np.nan, where=np.isinf(xyz))  # NaN stays NaN
+    if fast:
+        # the usual layout (float32 x, y, z on 4-byte boundaries): one pass over the words
+        words = data[: len(data) // 4 * 4].view(np.float32)
+        ox, oy, oz, ps, rs = (v // 4 for v in steps)
+        xyz = _float32_xyz_kernel(words, height, width, rs, ps, ox, oy, oz).reshape(*shape, 3)
+    else:
+        xyz = np.empty((*shape, 3), dtype=np.float32)
+        with np.errstate(over="ignore", invalid="ignore"):  # float64 beyond float32: no return
+            for i, axis in enumerate("xyz"):
+                xyz[..., i] = points[axis]
+        np.copyto(xyz, np.nan, where=np.isinf(xyz))  # NaN stays NaN
     rgb = None
     if colour:
         bits = points["colour"].astype(np.uint32)
