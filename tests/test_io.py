@@ -902,3 +902,17 @@ def test_points_at_the_origin_are_no_returns() -> None:
     one = cloud()
     one[:5, 1:] = 0.0
     assert make_scan(one).points.shape == (300, 3) and make_scan(one).notes == ()
+
+
+@pytest.mark.parametrize("frame", ["body", "optical"])
+def test_make_scan_without_a_copy_validates_a_decoders_array_in_place(frame: str) -> None:
+    rng = np.random.default_rng(1)
+    pts = rng.uniform(-3.0, 3.0, size=(48, 64, 3)).astype(np.float32)
+    pts[..., 2 if frame == "optical" else 0] += 4.0  # in front of the camera
+    pts[3, 5] = [np.inf, 0.0, 1.0]
+    pts[7, 9] = 0.0
+    want = make_scan(pts.copy(), frame=frame)
+    got = make_scan(pts, frame=frame, copy=False)
+    assert np.shares_memory(got.points, pts)  # no second copy of the cloud
+    np.testing.assert_array_equal(got.points, want.points)
+    assert got.notes == want.notes

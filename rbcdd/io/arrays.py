@@ -79,18 +79,24 @@ def _clean_kernel(
     return n_valid, n_inf, n_origin, biggest, box
 
 
-def validate_points(xyz: np.ndarray, optical: bool = False) -> tuple[np.ndarray, tuple[str, ...]]:
+def validate_points(
+    xyz: np.ndarray, optical: bool = False, in_place: bool = False
+) -> tuple[np.ndarray, tuple[str, ...]]:
     """Check units and content; return float32 points (non-finite set to NaN) and notes.
 
     With ``optical`` the points are given in the camera's optical frame and returned in the
-    body frame (:func:`~rbcdd.scan.optical_to_body`), in the same pass.
+    body frame (:func:`~rbcdd.scan.optical_to_body`), in the same pass. With ``in_place`` a
+    contiguous float32 ``xyz`` is overwritten with the result (no new array).
     """
     notes: list[str] = []
     arr = np.asarray(xyz)
     if arr.dtype not in (np.float32, np.float64):
         arr = arr.astype(np.float64)
     flat = np.ascontiguousarray(arr.reshape(-1, 3))
-    out = np.empty(flat.shape, dtype=np.float32)
+    if in_place and flat.dtype == np.float32 and np.shares_memory(flat, arr):
+        out = flat  # the kernel reads each point before it writes it
+    else:
+        out = np.empty(flat.shape, dtype=np.float32)
     n_valid, n_inf, n_origin, biggest, box = _clean_kernel(flat, out, optical)
     if n_inf:
         notes.append(f"{n_inf} points with infinite coordinates set to no-return")
@@ -174,11 +180,14 @@ def make_scan(
     sidecar: dict[str, Any] | None = None,
     path: str | None = None,
     organize: bool = True,
+    copy: bool = True,
 ) -> Scan:
     """Validate an array in ``frame`` and wrap it as a body-frame :class:`Scan`.
 
     With ``organize`` an unorganized (N, 3) cloud that one depth camera took is put back on its
-    image grid (:mod:`rbcdd.io.organize`); a note says so, or why it stays unorganized.
+    image grid (:mod:`rbcdd.io.organize`); a note says so, or why it stays unorganized. With
+    ``copy=False`` a float32 ``xyz`` nobody else holds (a decoder's fresh output) becomes the
+    scan's own points, overwritten in place.
     """
     arr = np.asarray(xyz)
     if arr.dtype.kind not in "fiu":
@@ -189,7 +198,7 @@ def make_scan(
         raise ScanError("scan is empty")
     if frame not in ("body", "optical"):
         raise ScanError(f"unknown frame {frame!r}; use 'body' or 'optical'")
-    pts, notes = validate_points(arr, optical=frame == "optical")
+    pts, notes = validate_points(arr, optical=frame == "optical", in_place=not copy)
     if pts.ndim == 2:
         keep = np.isfinite(pts).all(axis=1)
         if not keep.all():

@@ -530,4 +530,5 @@ class MessageScan:
             heading_source="tf" if self.heading_deg is not None else None,
             sidecar=self.sidecar,
             path=self.path,
+            copy=False,  # the decoders' arrays are fresh
         )

@@ -202,6 +202,7 @@ def _image_scan(f: Any, scale: float, intrinsics: Any, frame: str, index: int) -
             rgb=rgb,
             sidecar={"frame_index": index, "stamp_ns": f.stamp_ns, "topic": PNG_TOPIC},
             path=str(f.depth),
+            copy=False,  # back-projected here
         )
     except ScanError as exc:
         raise ScanError(f"{f.depth.name}: {exc}") from None
