@@ -1,6 +1,7 @@
 """numba functions that compute what numpy computes, bit for bit, for the stages' compiled
-kernels: the k-th smallest value, ``np.percentile`` (linear interpolation), ``np.median``, and
-``np.histogram``'s bin of a value. A kernel that stood in for numpy code with other arithmetic
+kernels: the k-th smallest value, ``np.percentile`` (linear interpolation), ``np.median``,
+``np.histogram``'s bin of a value, and a contiguous array's pairwise ``sum``, ``mean`` and
+``var``. A kernel that stood in for numpy code with other arithmetic
 would move the stages' results by an ulp here and there, and with them, now and then, a
 verdict; the tests hold these to numpy's own results."""
 
@@ -99,3 +100,80 @@ def median_kernel(x: np.ndarray) -> float:
     if n % 2 == 1:
         return mid
     return (x[: n // 2].max() + mid) / 2.0
+
+
+@njit(cache=True)
+def pairwise_sum(a: np.ndarray) -> float:
+    """numpy's pairwise sum of float64 ``a`` (M,), as ``a.sum()`` adds a contiguous array: halves
+    (of whole multiples of 8) added recursively down to blocks of up to 128 values, each summed
+    in eight interleaved partial sums."""
+    # numpy recurses; a recursive function does not load from numba's cache, so the halves
+    # wait on a stack (post-order: left, right, then their sum)
+    node_lo = np.empty(192, dtype=np.int64)
+    node_n = np.empty(192, dtype=np.int64)
+    split = np.zeros(192, dtype=np.bool_)
+    sums = np.empty(96)
+    top, n_sums = 1, 0
+    node_lo[0], node_n[0] = 0, a.shape[0]
+    while top:
+        top -= 1
+        lo, n = node_lo[top], node_n[top]
+        if n <= 128:
+            sums[n_sums] = _block_sum(a, lo, n)
+            n_sums += 1
+        elif split[top]:
+            sums[n_sums - 2] += sums[n_sums - 1]
+            n_sums -= 1
+        else:
+            n2 = n // 2
+            n2 -= n2 % 8
+            split[top] = True
+            node_lo[top + 1], node_n[top + 1], split[top + 1] = lo + n2, n - n2, False
+            node_lo[top + 2], node_n[top + 2], split[top + 2] = lo, n2, False
+            top += 3
+    return sums[0]
+
+
+@njit(cache=True)
+def _block_sum(a: np.ndarray, lo: int, n: int) -> float:
+    """numpy's sum of ``a[lo:lo + n]``, n <= 128: in order below 8 values, else in eight
+    interleaved partial sums added pairwise, then the remainder in order."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r = a[lo : lo + 8].copy()
+    i = 8
+    while i < n - n % 8:
+        for k in range(8):
+            r[k] += a[lo + i + k]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def mean_var(a: np.ndarray) -> tuple[float, float]:
+    """``a.mean()`` and ``a.var()`` of float64 ``a`` (M,), M >= 1, bit for bit."""
+    n = a.shape[0]
+    mean = pairwise_sum(a) / n
+    sq = np.empty(n)
+    for i in range(n):
+        d = a[i] - mean
+        sq[i] = d * d
+    return mean, pairwise_sum(sq) / n
+
+
+@njit(cache=True)
+def median_of(a: np.ndarray) -> float:
+    """``np.median`` of ``a`` (M,), M >= 1: the middle value, or the mean of the middle two
+    added in ``a``'s dtype."""
+    # Hoare's selection on a copy: numba's sort, and its np.partition, are many times slower
+    k = a.shape[0]
+    part = a.copy()
+    upper = select_kernel(part, k // 2)
+    return upper if k % 2 else (part[: k // 2].max() + upper) / 2

@@ -17,9 +17,8 @@ import math
 
 import numpy as np
 from numba import njit
-from scipy import ndimage
 
-from rbcdd.exact import histogram_bin, median_kernel
+from rbcdd.exact import histogram_bin, mean_var, median_kernel, median_of
 from rbcdd.params import SegmentParams
 
 _FACING_TOL_M = 0.005  # added to the projected edge tolerance of a facing layer
@@ -347,12 +346,13 @@ def split_layers_grid(
     for _ in range(_MAX_SPLIT_DEPTH):
         if not todo:
             break
-        objects = ndimage.find_objects(out + 1)
+        boxes = _bounding_boxes_kernel(out, next_id)
         created: list[int] = []
         for r in todo:
-            sl = objects[r] if r < len(objects) else None
-            if sl is None:
+            r0, r1, c0, c1 = boxes[r]
+            if r0 < 0:
                 continue
+            sl = (slice(r0, r1), slice(c0, c1))
             block = out[sl]
             mask = block == r
             count = int(np.count_nonzero(mask))
@@ -385,6 +385,26 @@ def split_layers_grid(
             splits += 1
         todo = created
     return out, splits
+
+
+@njit(cache=True)
+def _bounding_boxes_kernel(labels: np.ndarray, n: int) -> np.ndarray:
+    """Bounding box (n, 4: first row, last row + 1, first column, last column + 1) of each of
+    the labels 0..n-1 in ``labels`` (h, w), ``ndimage.find_objects``'s slices; rows -1 for a
+    label that does not occur."""
+    h, w = labels.shape
+    box = np.full((n, 4), -1, dtype=np.int64)
+    for i in range(h):
+        for j in range(w):
+            r = labels[i, j]
+            if r < 0 or r >= n:
+                continue
+            if box[r, 0] < 0:
+                box[r, 0], box[r, 2], box[r, 3] = i, j, j + 1
+            box[r, 1] = i + 1
+            box[r, 2] = min(box[r, 2], j)
+            box[r, 3] = max(box[r, 3], j + 1)
+    return box
 
 
 @njit(cache=True)
@@ -423,8 +443,8 @@ def _region_medians_kernel(
             seen += 1
     n_r = np.empty(3, dtype=block_nrm.dtype)
     for c in range(3):
-        n_r[c] = _median(comps[c])
-    return n_r, _median(rng)
+        n_r[c] = median_of(comps[c])
+    return n_r, median_of(rng)
 
 
 def _two_layers(
@@ -479,7 +499,9 @@ def _centred_kernel(block_pts: np.ndarray, mask: np.ndarray) -> np.ndarray:
     for i in range(h):
         for j in range(w):
             if mask[i, j]:
-                out[q] = block_pts[i, j]
+                # element by element: numba's row assignment from a strided block is slow
+                for c in range(3):
+                    out[q, c] = block_pts[i, j, c]
                 q += 1
     mean = np.zeros(3)
     for q in range(m):
@@ -563,83 +585,6 @@ def _smoothed_offsets_kernel(
 
 
 @njit(cache=True)
-def _pairwise_sum(a: np.ndarray) -> float:
-    """numpy's pairwise sum of float64 ``a`` (M,), as ``a.sum()`` adds a contiguous array: halves
-    (of whole multiples of 8) added recursively down to blocks of up to 128 values, each summed
-    in eight interleaved partial sums."""
-    # numpy recurses; a recursive function does not load from numba's cache, so the halves
-    # wait on a stack (post-order: left, right, then their sum)
-    node_lo = np.empty(192, dtype=np.int64)
-    node_n = np.empty(192, dtype=np.int64)
-    split = np.zeros(192, dtype=np.bool_)
-    sums = np.empty(96)
-    top, n_sums = 1, 0
-    node_lo[0], node_n[0] = 0, a.shape[0]
-    while top:
-        top -= 1
-        lo, n = node_lo[top], node_n[top]
-        if n <= 128:
-            sums[n_sums] = _block_sum(a, lo, n)
-            n_sums += 1
-        elif split[top]:
-            sums[n_sums - 2] += sums[n_sums - 1]
-            n_sums -= 1
-        else:
-            n2 = n // 2
-            n2 -= n2 % 8
-            split[top] = True
-            node_lo[top + 1], node_n[top + 1], split[top + 1] = lo + n2, n - n2, False
-            node_lo[top + 2], node_n[top + 2], split[top + 2] = lo, n2, False
-            top += 3
-    return sums[0]
-
-
-@njit(cache=True)
-def _block_sum(a: np.ndarray, lo: int, n: int) -> float:
-    """numpy's sum of ``a[lo:lo + n]``, n <= 128: in order below 8 values, else in eight
-    interleaved partial sums added pairwise, then the remainder in order."""
-    if n < 8:
-        res = 0.0
-        for i in range(lo, lo + n):
-            res += a[i]
-        return res
-    r = a[lo : lo + 8].copy()
-    i = 8
-    while i < n - n % 8:
-        for k in range(8):
-            r[k] += a[lo + i + k]
-        i += 8
-    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
-    while i < n:
-        res += a[lo + i]
-        i += 1
-    return res
-
-
-@njit(cache=True)
-def _mean_var(a: np.ndarray) -> tuple[float, float]:
-    """``a.mean()`` and ``a.var()`` of float64 ``a`` (M,), M >= 1, bit for bit."""
-    n = a.shape[0]
-    mean = _pairwise_sum(a) / n
-    sq = np.empty(n)
-    for i in range(n):
-        d = a[i] - mean
-        sq[i] = d * d
-    return mean, _pairwise_sum(sq) / n
-
-
-@njit(cache=True)
-def _median(a: np.ndarray) -> float:
-    """``np.median`` of ``a`` (M,), M >= 1: the middle value, or the mean of the middle two
-    added in ``a``'s dtype."""
-    # selection, not a sort: numba's sort is many times slower than numpy's
-    k = a.shape[0]
-    part = np.partition(a, k // 2)
-    upper = part[k // 2]
-    return upper if k % 2 else (part[: k // 2].max() + upper) / 2
-
-
-@njit(cache=True)
 def _parts_kernel(vals: np.ndarray, min_size: int, gap_m: float, robust: bool) -> float:
     """Otsu's threshold of smoothed offsets ``vals`` (M,; m) when it parts them into two groups
     of ``min_size`` at least ``gap_m`` and ``_SPLIT_SEPARATION`` apart (Ashman's D; with
@@ -653,14 +598,14 @@ def _parts_kernel(vals: np.ndarray, min_size: int, gap_m: float, robust: bool) -
     if robust:
         # medians and median absolute deviations: a region also holds the jamb's and the
         # floor's points round its edges, whose offsets spread between and beyond the layers
-        m_lo, m_hi = _median(lo), _median(hi)
-        s_lo = _MAD_TO_SIGMA * _median(np.abs(lo - m_lo))
-        s_hi = _MAD_TO_SIGMA * _median(np.abs(hi - m_hi))
+        m_lo, m_hi = median_of(lo), median_of(hi)
+        s_lo = _MAD_TO_SIGMA * median_of(np.abs(lo - m_lo))
+        s_hi = _MAD_TO_SIGMA * median_of(np.abs(hi - m_hi))
         gap = m_hi - m_lo
         spread = math.sqrt((s_lo * s_lo + s_hi * s_hi) / 2) + 1e-12
     else:
-        mean_lo, var_lo = _mean_var(lo)
-        mean_hi, var_hi = _mean_var(hi)
+        mean_lo, var_lo = mean_var(lo)
+        mean_hi, var_hi = mean_var(hi)
         gap = mean_hi - mean_lo
         spread = math.sqrt((var_lo + var_hi) / 2) + 1e-12
     if gap < gap_m or gap / spread < _SPLIT_SEPARATION:
@@ -755,8 +700,10 @@ def _dominant_normal(pts: np.ndarray, guess: np.ndarray, band: float) -> np.ndar
     norms = np.linalg.norm(normals, axis=1)
     ok = norms > 1e-12
     normals = normals[ok] / norms[ok, None]
-    normals *= np.sign(normals @ guess)[:, None]
-    keep = normals @ guess > _LAYER_COS
+    # flipping a normal's sign flips its product with guess exactly
+    along = normals @ guess
+    normals *= np.sign(along)[:, None]
+    keep = np.abs(along) > _LAYER_COS
     if not keep.any():
         return None
     normals, origins = normals[keep], pts[tri[ok][keep, 0]]
@@ -768,11 +715,37 @@ def _dominant_normal(pts: np.ndarray, guess: np.ndarray, band: float) -> np.ndar
     n, off = normals[best], float(offsets[best])
     some = pts[:: max(1, len(pts) // _REFIT_POINTS)]
     for _ in range(_NORMAL_REFITS):
-        on = some[np.abs(some @ n + off) < band]
+        on, c = _band_rows_kernel(some, some @ n, off, band)
         if len(on) < 3:
             return None
-        c = on.mean(axis=0)
         _, vecs = np.linalg.eigh((on - c).T @ (on - c))
         n = vecs[:, 0] if vecs[:, 0] @ guess >= 0 else -vecs[:, 0]
         off = -float(n @ c)
     return n
+
+
+@njit(cache=True)
+def _band_rows_kernel(
+    pts: np.ndarray, proj: np.ndarray, off: float, band: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The rows (K, 3) of ``pts`` (M, 3) within ``band`` of the plane ``proj + off = 0``
+    (``proj`` (M,) their products with its normal), in order, and their mean (3,), summed in
+    order as numpy sums along the first axis (NaN when there are none)."""
+    m = 0
+    for i in range(proj.shape[0]):
+        if abs(proj[i] + off) < band:
+            m += 1
+    on = np.empty((m, 3))
+    q = 0
+    for i in range(proj.shape[0]):
+        if abs(proj[i] + off) < band:
+            for c in range(3):
+                on[q, c] = pts[i, c]
+            q += 1
+    mean = np.zeros(3)
+    for q in range(m):
+        for c in range(3):
+            mean[c] += on[q, c]
+    for c in range(3):
+        mean[c] = mean[c] / m if m else np.nan
+    return on, mean

@@ -6,7 +6,14 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rbcdd.exact import histogram_bin, median_kernel, percentile_kernel
+from rbcdd.exact import (
+    histogram_bin,
+    mean_var,
+    median_kernel,
+    median_of,
+    pairwise_sum,
+    percentile_kernel,
+)
 
 
 def test_the_order_statistic_kernels_match_numpy_bit_for_bit() -> None:
@@ -33,3 +40,15 @@ def test_histogram_bin_is_numpys_bin(seed: int, bins: int, decimals: int | None)
     for v in x:
         ours[histogram_bin(float(v), edges)] += 1
     np.testing.assert_array_equal(ours, hist)
+
+
+def test_pairwise_sums_means_variances_and_medians_match_numpy_bit_for_bit() -> None:
+    rng = np.random.default_rng(5)
+    for n in (*range(1, 40), 127, 128, 129, 1000, 4097, 30001):
+        x = rng.normal(size=n) * 10.0 ** rng.uniform(-3, 3)
+        assert pairwise_sum(x) == x.sum()
+        assert mean_var(x) == (x.mean(), x.var())
+        for a in (x, np.round(x, 1), x.astype(np.float32)):
+            before = a.copy()
+            assert median_of(a) == np.median(a)
+            np.testing.assert_array_equal(a, before)  # left as it was

@@ -11,6 +11,8 @@ from hypothesis import strategies as st
 from scipy import ndimage
 
 from rbcdd.layers import (
+    _band_rows_kernel,
+    _bounding_boxes_kernel,
     _facing_kernel,
     _left_over_kernel,
     _otsu,
@@ -204,3 +206,35 @@ def test_facing_kernel_is_the_numpy_peak_loop(seed: int) -> None:
         want, n_want = _facing_reference(idx, xp, tp, labels, min_size)
         assert n_got == n_want
         np.testing.assert_array_equal(got, want)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 12))
+def test_bounding_boxes_are_find_objects_slices(seed: int, n: int) -> None:
+    rng = np.random.default_rng(seed)
+    labels = rng.integers(-1, n, size=(rng.integers(1, 40), rng.integers(1, 40)))
+    labels[rng.random(labels.shape) < 0.7] = -1  # some labels absent, too
+    boxes = _bounding_boxes_kernel(labels, n + 2)
+    objects = ndimage.find_objects(labels + 1, max_label=n + 2)
+    for r in range(n + 2):
+        sl = objects[r]
+        if sl is None:
+            assert boxes[r, 0] == -1
+        else:
+            assert tuple(boxes[r]) == (sl[0].start, sl[0].stop, sl[1].start, sl[1].stop)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 3))
+def test_band_rows_are_numpys_rows_and_mean(seed: int, step: int) -> None:
+    rng = np.random.default_rng(seed)
+    pts = (rng.normal(size=(int(rng.integers(3, 3000)), 3)) * rng.uniform(0.01, 5.0))[::step]
+    n = rng.normal(size=3)
+    n /= np.linalg.norm(n)
+    proj = pts @ n
+    off, band = float(rng.normal()), float(rng.uniform(0.05, 3.0))
+    on, c = _band_rows_kernel(pts, proj, off, band)
+    want = pts[np.abs(proj + off) < band]
+    np.testing.assert_array_equal(on, want)
+    if len(want):
+        np.testing.assert_array_equal(c, want.mean(axis=0))
