@@ -139,9 +139,12 @@ def _grid_growth_kernel(
     """
     h, w = valid.shape
     n = h * w
-    parent = np.arange(n)
-    from_lower = np.full(n, -1)
-    from_upper = np.full(n, -1)
+    # two image-sized int32 arrays, not five of int64: fresh memory costs about as much as
+    # the pass itself
+    parent = np.arange(n, dtype=np.int32)
+    # the seed a point that may not grow joins: >= 0 from the smaller index, which wins,
+    # -2 - b from the larger index b, -1 none
+    join = np.full(n, -1, dtype=np.int32)
     for dr, dc in ((0, 1), (1, 0)):
         for i in range(h - dr):
             for j in range(w - dc):
@@ -178,25 +181,28 @@ def _grid_growth_kernel(
                     if ra != rb:
                         parent[max(ra, rb)] = min(ra, rb)
                 elif seed_a:
-                    from_lower[b] = a
-                elif seed_b:
-                    from_upper[a] = b
-    labels = np.full(n, -1)
-    comp_id = np.full(n, -1)
+                    join[b] = a
+                elif seed_b and join[a] < 0:
+                    join[a] = -2 - b
+    # a point's parent is never after it (the larger root is linked to the smaller, and
+    # halving a path only shortens it), so in index order a component is numbered at its
+    # root, its first point, and every other point takes the number its parent's entry holds
+    # by then: the parents become the labels in place
     count = 0
     for i in range(n):
-        if valid.flat[i] and seedable.flat[i]:
-            r = find_root(parent, i)
-            if comp_id[r] < 0:
-                comp_id[r] = count
-                count += 1
-            labels[i] = comp_id[r]
+        if not (valid.flat[i] and seedable.flat[i]):
+            parent[i] = -1
+        elif parent[i] == i:
+            parent[i] = count
+            count += 1
+        else:
+            parent[i] = parent[parent[i]]
+    labels = parent
     for y in range(n):
-        if from_lower[y] >= 0:
-            labels[y] = labels[from_lower[y]]
-    for y in range(n):
-        if labels[y] < 0 and from_upper[y] >= 0:
-            labels[y] = labels[from_upper[y]]
+        if join[y] >= 0:
+            labels[y] = labels[join[y]]
+        elif join[y] < -1:
+            labels[y] = labels[-2 - join[y]]
     return labels.reshape(h, w)
 
 
@@ -348,8 +354,9 @@ def _nearest_labelled_kernel(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray
     those columns' distance parabolas. The distances compared are small integers, exact.
     """
     h, w = labels.shape
-    row = np.full((h, w), -1, dtype=np.int64)
-    col = np.zeros((h, w), dtype=np.int64)
+    # int32 (as scipy's indices are): fresh image-sized memory is much of the kernel's cost
+    row = np.full((h, w), -1, dtype=np.int32)
+    col = np.zeros((h, w), dtype=np.int32)
     g = np.empty(max(h, w), dtype=np.int64)
     for j in range(w):
         m = 0
@@ -410,7 +417,7 @@ def _touching_kernel(labels: np.ndarray, reach: int) -> np.ndarray:
     label (:func:`_nearest_labelled_kernel`)."""
     ii, jj = _nearest_labelled_kernel(labels)
     h, w = labels.shape
-    near = np.full((h, w), -1, dtype=np.int64)
+    near = np.full((h, w), -1, dtype=np.int32)
     top = -1
     for i in range(h):
         for j in range(w):
