@@ -72,10 +72,12 @@ def big_bag(source: Path, out: Path, gigabytes: float) -> tuple[Path, int]:
 def one_core(bag: Path) -> dict[str, float]:
     """Per-frame medians (ms) of decoding, detection and both, in this process on one core."""
     from rbcdd.io.logs import FrameQuery, open_log
+    from rbcdd.parallel import reuse_freed_memory
     from rbcdd.params import Params
     from rbcdd.stream import frame_report
 
     os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    reuse_freed_memory()  # as `rbcdd detect` does
     params = Params()
     log = open_log(bag)
     decode, detect = [], []

@@ -25,10 +25,42 @@ BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"
 
 
 def ignore_sigint() -> None:
-    """Worker initializer: the parent handles Ctrl-C."""
+    """Worker initializer: the parent handles Ctrl-C; freed memory is kept for reuse
+    (:func:`reuse_freed_memory`)."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    reuse_freed_memory()
+
+
+REUSE_BELOW_BYTES = 32 << 20
+"""Blocks up to this size are served from memory malloc keeps (glibc's largest mmap threshold
+on 64-bit systems)."""
+
+
+def reuse_freed_memory() -> bool:
+    """Ask glibc's malloc to keep the memory of freed arrays for the next ones, rather than
+    handing it back to the system and getting fresh pages (each a page fault, zeroed by the
+    kernel) for every frame: a stream of 640 x 480 frames allocates the same few arrays of a
+    few megabytes each time. Returns whether it could (False where malloc is not glibc's).
+
+    The memory kept is the largest the process used at once, which it holds anyway at its peak.
+    """
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    if name is None:
+        return False
+    try:
+        libc = ctypes.CDLL(name)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):  # not glibc
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3
+    return bool(mallopt(m_mmap_threshold, REUSE_BELOW_BYTES)) and bool(
+        mallopt(m_trim_threshold, 8 * REUSE_BELOW_BYTES)
+    )
 
 
 @contextlib.contextmanager

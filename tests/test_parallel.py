@@ -78,3 +78,37 @@ def test_shared_slots_carry_arrays_to_the_workers_and_reuse_their_blocks() -> No
         assert slots.put(arrays[0]).name == shared[1].name  # it fits: the same block
     finally:
         slots.close()
+
+
+_FAULTS = """
+import resource, sys
+import numpy as np
+from rbcdd.parallel import reuse_freed_memory
+if sys.argv[1] == "reuse":
+    assert reuse_freed_memory()
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for i in range(30):
+    raw = bytes(4_915_310 + i)  # a message as read, 5 MB, its size varying
+    pts = np.ones((480, 640, 3), dtype=np.float32)  # its points
+    big = np.zeros(40 << 20, dtype=np.uint8) if i % 10 == 0 else None  # now and then more
+    out = pts * 2
+    del raw, big, pts, out
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+
+
+def test_reusing_freed_memory_spares_a_frames_arrays_their_page_faults() -> None:
+    import subprocess
+    import sys
+
+    def faults(mode: str) -> int:
+        out = subprocess.run(
+            [sys.executable, "-c", _FAULTS, mode], check=True, capture_output=True, text=True
+        )
+        return int(out.stdout)
+
+    fresh, kept = faults("fresh"), faults("reuse")
+    # memory handed back faults in again, a fault per page, frame after frame; memory kept
+    # is faulted in about once
+    assert fresh > 30 * 1000
+    assert kept < fresh / 5

@@ -37,8 +37,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from rbcdd.parallel import reuse_freed_memory
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    reuse_freed_memory()  # the commands stream frames and scans of the same sizes
     try:
         return int(args.func(args))
     except RbcddError as exc:
