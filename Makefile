@@ -34,7 +34,7 @@ $(STAMP): pyproject.toml
 	@test -d $(VENV) || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -e '.[dev]'
-	@echo "compiling the pipeline's numba kernels (once after an install, about 20 s)"
+	@echo "compiling the pipeline's numba kernels (once after an install, about 35 s)"
 	@$(BIN)/rbcdd detect assets/sim/closed_door.pcd > /dev/null
 	@touch $(STAMP)
 
