@@ -19,18 +19,20 @@ import rbcdd.io.limits as limits
 from rbcdd.errors import ScanError
 from rbcdd.io.depth import Intrinsics, encode_depth_png
 from rbcdd.io.ros_messages import (
-    StampedTransform,
     camera_info_intrinsics,
     compressed_depth,
     depth_compressed,
     depth_image,
     image_depth,
     intrinsics_camera_info,
-    odometry_message,
-    odometry_transform,
     pointcloud2_points,
     points_pointcloud2,
     stamp_ns,
+)
+from rbcdd.io.ros_transforms import (
+    StampedTransform,
+    odometry_message,
+    odometry_transform,
     tf_message,
     tf_transforms,
 )

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rbcdd.errors import ScanError
-from rbcdd.io.ros_messages import StampedTransform, quaternion_matrix
+from rbcdd.io.ros_transforms import StampedTransform, quaternion_matrix
 from rbcdd.io.tf import OPTICAL_TO_BODY, TransformBuffer, body_pose, slerp, yaw_deg
 from rbcdd.scan import optical_to_body, wrap_deg
 

@@ -185,7 +185,7 @@ class BagLog:
         """Every transform of ``/tf``, ``/tf_static`` and the odometry topics, in a buffer
         (read once, in a pass over those topics alone)."""
         if self._tf is None:
-            from rbcdd.io.ros_messages import odometry_transform, tf_transforms
+            from rbcdd.io.ros_transforms import odometry_transform, tf_transforms
             from rbcdd.io.tf import TransformBuffer
 
             buffer = TransformBuffer()

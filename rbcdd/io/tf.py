@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rbcdd.errors import ScanError
-from rbcdd.io.ros_messages import StampedTransform, quaternion_matrix
+from rbcdd.io.ros_transforms import StampedTransform, quaternion_matrix
 from rbcdd.scan import wrap_deg
 
 DEFAULT_TOLERANCE_NS = 50_000_000

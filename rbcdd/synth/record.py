@@ -72,7 +72,7 @@ def _optical_quaternion() -> tuple[float, float, float, float]:
 
 
 def _transform(parent: str, child: str, stamp: int, xyz: Any, q: Any) -> Any:
-    from rbcdd.io.ros_messages import StampedTransform
+    from rbcdd.io.ros_transforms import StampedTransform
 
     x, y, z = (float(v) for v in xyz)
     qx, qy, qz, qw = (float(v) for v in q)
@@ -294,7 +294,7 @@ def _write_camera(
 
 
 def _write_motion(bag: _Bag, drive: Drive, kind: str, t: Any, when: int) -> None:
-    from rbcdd.io.ros_messages import odometry_message, tf_message
+    from rbcdd.io.ros_transforms import odometry_message, tf_message
 
     if kind == "static":
         mx, my, mz = drive.mount_xyz_m
