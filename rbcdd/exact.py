@@ -14,6 +14,21 @@ from numba import njit
 
 
 @njit(cache=True)
+def column_means(a: np.ndarray) -> np.ndarray:
+    """``np.mean(a, axis=0)`` of an (m, k) float64 array, bit for bit: the rows added in
+    order, as numpy adds along the first axis of a C-ordered array, then divided by m (NaN
+    where there are no rows)."""
+    m, k = a.shape
+    mean = np.zeros(k)
+    for q in range(m):
+        for c in range(k):
+            mean[c] += a[q, c]
+    for c in range(k):
+        mean[c] = mean[c] / m if m else np.nan
+    return mean
+
+
+@njit(cache=True)
 def histogram_bin(x: float, edges: np.ndarray) -> int:
     """``np.histogram``'s bin of ``x`` over the equal-width bins of ``edges`` (nb + 1,
     ascending; ``edges[0] <= x <= edges[nb]``): the index from the scaled value, corrected by

@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import njit
 
-from rbcdd.exact import histogram_bin, mean_var, median_kernel, median_of
+from rbcdd.exact import column_means, histogram_bin, mean_var, median_kernel, median_of
 from rbcdd.params import SegmentParams
 
 _FACING_TOL_M = 0.005  # added to the projected edge tolerance of a facing layer
@@ -503,12 +503,7 @@ def _centred_kernel(block_pts: np.ndarray, mask: np.ndarray) -> np.ndarray:
                 for c in range(3):
                     out[q, c] = block_pts[i, j, c]
                 q += 1
-    mean = np.zeros(3)
-    for q in range(m):
-        for c in range(3):
-            mean[c] += out[q, c]
-    for c in range(3):
-        mean[c] /= m
+    mean = column_means(out)
     for q in range(m):
         for c in range(3):
             out[q, c] -= mean[c]
@@ -742,10 +737,4 @@ def _band_rows_kernel(
             for c in range(3):
                 on[q, c] = pts[i, c]
             q += 1
-    mean = np.zeros(3)
-    for q in range(m):
-        for c in range(3):
-            mean[c] += on[q, c]
-    for c in range(3):
-        mean[c] = mean[c] / m if m else np.nan
-    return on, mean
+    return on, column_means(on)

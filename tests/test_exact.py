@@ -7,6 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rbcdd.exact import (
+    column_means,
     histogram_bin,
     mean_var,
     median_kernel,
@@ -52,3 +53,11 @@ def test_pairwise_sums_means_variances_and_medians_match_numpy_bit_for_bit() -> 
             before = a.copy()
             assert median_of(a) == np.median(a)
             np.testing.assert_array_equal(a, before)  # left as it was
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 3000))
+def test_column_means_are_numpys_mean_along_the_first_axis(seed: int, m: int) -> None:
+    a = np.random.default_rng(seed).normal(size=(m, 3)) * 10.0 ** np.arange(-2, 1)
+    np.testing.assert_array_equal(column_means(a), np.mean(a, axis=0))
+    assert np.isnan(column_means(np.empty((0, 3)))).all()
