@@ -4,8 +4,9 @@
 back, in the same order, each with its ``rbcdd detect --json`` object (and the log's keys:
 ``frame``, ``stamp_ns``, ``topic``) or its error. Frames read with ``decode=False`` are decoded
 where they are detected: with several workers the messages are read here and each worker
-decodes and detects its frames, so the reading process is not what limits the rate. At most
-``2 x workers`` frames are in flight, so the memory stays that of a few frames whatever the
+decodes and detects its frames, a large frame's data reaching it through shared memory
+(:class:`rbcdd.parallel.SharedSlots`), so the reading process is not what limits the rate. At
+most ``2 x workers`` frames are in flight, so the memory stays that of a few frames whatever the
 log's length.
 """
 
