@@ -47,14 +47,10 @@ def reuse_freed_memory() -> bool:
     The memory kept is the largest the process used at once, which it holds anyway at its peak.
     """
     import ctypes
-    import ctypes.util
 
-    name = ctypes.util.find_library("c")
-    if name is None:
-        return False
     try:
-        libc = ctypes.CDLL(name)
-        mallopt = libc.mallopt
+        # the symbols already loaded (no library search: it runs ldconfig, at every start-up)
+        mallopt = ctypes.CDLL(None).mallopt
     except (OSError, AttributeError):  # not glibc
         return False
     m_trim_threshold, m_mmap_threshold = -1, -3

@@ -106,10 +106,10 @@ def _sharing(frame: LogFrame, slots: Any) -> LogFrame:
     from rbcdd.parallel import SHARED_MIN_BYTES
 
     make = frame.pending
-    data = getattr(getattr(make, "msg", None), "data", None)
-    if not isinstance(make, MessageScan) or not isinstance(data, np.ndarray):
+    if not isinstance(make, MessageScan):
         return frame
-    if data.nbytes < SHARED_MIN_BYTES:
+    data = getattr(make.msg, "data", None)
+    if not isinstance(data, np.ndarray) or data.nbytes < SHARED_MIN_BYTES:
         return frame
     msg = SimpleNamespace(**{**vars(make.msg), "data": slots.put(data)})
     return replace(frame, pending=replace(make, msg=msg))

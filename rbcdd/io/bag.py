@@ -418,14 +418,19 @@ class _FrameDecoder:
                     )
                 frame = self.query.frame or "optical"
             heading, notes = self._heading(stamp, frame_id, frame)
-            sidecar = {"frame_index": index, "stamp_ns": stamp, "topic": self.topic}
+            sidecar = {
+                "frame_index": index,
+                "stamp_ns": stamp,
+                "topic": self.topic,
+                "frame_id": frame_id,
+            }
             make = MessageScan(
                 self.msgtype,
                 msg if decode else plain_message(msg),
                 intr,
                 frame,
                 heading,
-                {**sidecar, "frame_id": frame_id},
+                sidecar,
                 str(self.path),
             )
             if not decode:
