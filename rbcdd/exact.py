@@ -1,9 +1,9 @@
 """numba functions that compute what numpy computes, bit for bit, for the stages' compiled
 kernels: the k-th smallest value, ``np.percentile`` (linear interpolation), ``np.median``,
-``np.histogram``'s bin of a value, and a contiguous array's pairwise ``sum``, ``mean`` and
-``var``. A kernel that stood in for numpy code with other arithmetic
-would move the stages' results by an ulp here and there, and with them, now and then, a
-verdict; the tests hold these to numpy's own results."""
+``np.histogram``'s bin of a value, a contiguous array's pairwise ``sum``, ``mean`` and
+``var``, and scipy's 5 x 5 ``uniform_filter``. A kernel that stood in for numpy code with
+other arithmetic would move the stages' results by an ulp here and there, and with them, now
+and then, a verdict; the tests hold these to numpy's and scipy's own results."""
 
 from __future__ import annotations
 
@@ -192,3 +192,36 @@ def median_of(a: np.ndarray) -> float:
     part = a.copy()
     upper = select_kernel(part, k // 2)
     return upper if k % 2 else (part[: k // 2].max() + upper) / 2
+
+
+@njit(cache=True)
+def box5_mean(grid: np.ndarray) -> np.ndarray:
+    """``ndimage.uniform_filter(grid, size=5, mode="constant")`` of a float64 grid (h, w), bit
+    for bit: scipy's running sum along each line, zero-padded, divided by 5 at every step,
+    columns first, then rows."""
+    h, w = grid.shape
+    tmp = np.empty((h, w))
+    buf = np.zeros(max(h, w) + 4)  # two zeros either side of a line
+    for j in range(w):
+        for i in range(h):
+            buf[i + 2] = grid[i, j]
+        s = 0.0
+        for k in range(5):
+            s += buf[k]
+        tmp[0, j] = s / 5
+        for i in range(1, h):
+            s += buf[i + 4] - buf[i - 1]
+            tmp[i, j] = s / 5
+    buf[:] = 0.0
+    out = np.empty((h, w))
+    for i in range(h):
+        for j in range(w):
+            buf[j + 2] = tmp[i, j]
+        s = 0.0
+        for k in range(5):
+            s += buf[k]
+        out[i, 0] = s / 5
+        for j in range(1, w):
+            s += buf[j + 4] - buf[j - 1]
+            out[i, j] = s / 5
+    return out

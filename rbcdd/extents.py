@@ -23,10 +23,10 @@ from functools import partial
 
 import numpy as np
 from numba import njit
-from scipy import ndimage
 from scipy.spatial import ConvexHull, QhullError
 
 from rbcdd.clipping import SIDES, range_to_plane, side_clipping
+from rbcdd.exact import box5_mean
 from rbcdd.normals import NormalsResult
 from rbcdd.params import ExtentParams
 from rbcdd.planes import Plane, PlanesResult, group_by_label
@@ -36,6 +36,8 @@ _Z = np.array([0.0, 0.0, 1.0])
 # noise) is boxed on its core points (_core_points), not on every inlier
 _CORE_THRESHOLD_M = 0.05
 _CORE_SHARE = 0.35
+_CORE_WINDOW = 5
+_CORE_FILL = 0.4  # of the window that must be the plane's: a stray pixel alone is no core
 
 
 @dataclass(frozen=True)
@@ -390,12 +392,15 @@ def _band_seen_through(
 
 def _core_points(pts: np.ndarray, labels: np.ndarray, p: Plane, idx: np.ndarray) -> np.ndarray:
     """(M,) bool over plane ``p``'s points (flat indices ``idx`` into the grid ``labels``):
-    those whose 3 x 3 neighbourhood of the plane's points lies within ``_CORE_SHARE`` of its
-    inlier distance of it on average.
+    those whose ``_CORE_WINDOW`` x ``_CORE_WINDOW`` neighbourhood of the plane's points lies
+    within ``_CORE_SHARE`` of its inlier distance of it on average.
 
     A far plane's inlier distance is as wide as its noise, as deep as a frame: the strips of
     a casing or a jamb beside a leaf fall within it and would widen its box. A strip's returns
-    stand off the plane together, a surface's noise averages out over a neighbourhood.
+    stand off the plane together, a surface's noise averages out over a neighbourhood: 5 x 5
+    of them, as a 3 x 3 mean still keeps a strip pixel in twenty at 5 m. A neighbourhood
+    less than ``_CORE_FILL`` the plane's (a stray pixel) is no core, nor is a point fewer than
+    half of whose neighbours are.
     """
     w = labels.shape[1]
     rows, cols = idx // w, idx % w
@@ -405,11 +410,34 @@ def _core_points(pts: np.ndarray, labels: np.ndarray, p: Plane, idx: np.ndarray)
     mask = np.zeros(shape)
     grid[rows - r0, cols - c0] = pts[idx] @ p.normal + p.offset
     mask[rows - r0, cols - c0] = 1.0
-    total = ndimage.uniform_filter(grid, size=3, mode="constant")
-    count = ndimage.uniform_filter(mask, size=3, mode="constant")
-    mean = total[rows - r0, cols - c0] / np.maximum(count[rows - r0, cols - c0], 1e-9)
-    core = np.abs(mean) < _CORE_SHARE * p.threshold
+    at = (rows - r0, cols - c0)
+    core = _core_kernel(grid, mask, _CORE_SHARE * p.threshold)[at]
     return core if core.sum() >= 3 else np.ones(len(idx), dtype=bool)
+
+
+@njit(cache=True)
+def _core_kernel(grid: np.ndarray, mask: np.ndarray, cut: float) -> np.ndarray:
+    """:func:`_core_points` on the plane's crop: distances ``grid`` (h, w; m, 0 off the plane)
+    and ``mask`` (h, w; 1 on the plane); a point is core when its window's mean distance is
+    under ``cut`` with ``_CORE_FILL`` of the window the plane's, and half or more of the
+    window's plane points are core so (the windows are ``ndimage.uniform_filter``'s, bit for
+    bit, :func:`rbcdd.exact.box5_mean`)."""
+    total = box5_mean(grid)
+    count = box5_mean(mask)
+    h, w = grid.shape
+    flags = np.zeros((h, w))
+    for i in range(h):
+        for j in range(w):
+            if mask[i, j] > 0:
+                mean = total[i, j] / max(count[i, j], 1e-9)
+                if abs(mean) < cut and count[i, j] >= _CORE_FILL:
+                    flags[i, j] = 1.0
+    share = box5_mean(flags)
+    core = np.zeros((h, w), dtype=np.bool_)
+    for i in range(h):
+        for j in range(w):
+            core[i, j] = flags[i, j] > 0 and share[i, j] >= 0.5 * count[i, j]
+    return core
 
 
 def measure_extents(

@@ -18,7 +18,14 @@ import math
 import numpy as np
 from numba import njit
 
-from rbcdd.exact import column_means, histogram_bin, mean_var, median_kernel, median_of
+from rbcdd.exact import (
+    box5_mean,
+    column_means,
+    histogram_bin,
+    mean_var,
+    median_kernel,
+    median_of,
+)
 from rbcdd.params import SegmentParams
 
 _FACING_TOL_M = 0.005  # added to the projected edge tolerance of a facing layer
@@ -156,7 +163,8 @@ def _facing_kernel(
         next_id = max(next_id, v)
     next_id += 1
     added = 0
-    # every left-over point, spent or not, is what a peak's prominence is judged against
+    # every left-over point, spent or not, is what a peak's prominence is judged against,
+    # but for those a layer took: a leaf's strip beside its wall's stands out of the rest
     unspent = np.ones(m, dtype=np.bool_)
     n_unspent = m
     near_idx = np.empty(m, dtype=np.int64)
@@ -224,7 +232,7 @@ def _facing_kernel(
             d = abs(xp[q] - peak)
             if d < 0.5 * t:
                 core += 1
-            elif d < 1.5 * t:
+            elif d < 1.5 * t and flat_out[idx[q]] < 0:
                 shoulder += 1
         if core < _FACING_PROMINENCE * shoulder or n_near < min_size:
             continue
@@ -511,42 +519,9 @@ def _centred_kernel(block_pts: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _box5_kernel(grid: np.ndarray) -> np.ndarray:
-    """``ndimage.uniform_filter(grid, size=5, mode="constant")`` of a float64 grid (h, w), bit
-    for bit: scipy's running sum along each line, zero-padded, divided by 5 at every step,
-    columns first, then rows."""
-    h, w = grid.shape
-    tmp = np.empty((h, w))
-    buf = np.zeros(max(h, w) + 4)  # two zeros either side of a line
-    for j in range(w):
-        for i in range(h):
-            buf[i + 2] = grid[i, j]
-        s = 0.0
-        for k in range(5):
-            s += buf[k]
-        tmp[0, j] = s / 5
-        for i in range(1, h):
-            s += buf[i + 4] - buf[i - 1]
-            tmp[i, j] = s / 5
-    buf[:] = 0.0
-    out = np.empty((h, w))
-    for i in range(h):
-        for j in range(w):
-            buf[j + 2] = tmp[i, j]
-        s = 0.0
-        for k in range(5):
-            s += buf[k]
-        out[i, 0] = s / 5
-        for j in range(1, w):
-            s += buf[j + 4] - buf[j - 1]
-            out[i, j] = s / 5
-    return out
-
-
-@njit(cache=True)
 def _window_counts_kernel(mask: np.ndarray) -> np.ndarray:
     """Share (h, w) of each 5 x 5 window of the grid ``mask`` (h, w) in it, at least 1e-9."""
-    return np.maximum(_box5_kernel(mask.astype(np.float64)), 1e-9)
+    return np.maximum(box5_mean(mask.astype(np.float64)), 1e-9)
 
 
 @njit(cache=True)
@@ -565,7 +540,7 @@ def _smoothed_offsets_kernel(
             if mask[i, j]:
                 grid[i, j] = off[q]
                 q += 1
-    mean = _box5_kernel(grid)
+    mean = box5_mean(grid)
     vals = np.empty(q)
     q = 0
     for i in range(h):

@@ -814,6 +814,12 @@ def test_field_tables_count_by_band_height_error_and_leaf_in_view() -> None:
     assert errors["0-2"] == Cell(1, 1) and errors["8-12"] == Cell(1, 0)
     assert sum(c.n for c in errors.values()) == 3
     assert report.detection_leaf_in_view() == Cell(2, 2)
+    in_view = report.detection_by_distance_band((0.6, 1.2))
+    assert (in_view["1.5-2"], in_view["3.5-4"], in_view["4.5-5"]) == (
+        Cell(1, 1),
+        Cell(0, 0),
+        Cell(1, 1),
+    )
     by_height = report.false_positive_by_sensor_height()
     assert by_height["niche"]["0.3-0.6"] == Cell(1, 1) and by_height["wall"]["1.3-1.6"] == Cell(
         1, 0
@@ -838,6 +844,8 @@ def test_field_tables_count_by_band_height_error_and_leaf_in_view() -> None:
     for line in (
         "Closed-door detection by distance band (m)",
         "4.5-5    2         1   50.00%",
+        "Closed-door detection by distance band (m), 0.6 x 1.2 m of leaf seen",
+        "4.5-5    1         1  100.00%",
         "Closed-door detection by sensor height (m)",
         "Closed-door detection by reported heading error (|deg|)",
         "Closed doors with at least 0.6 m x 1.2 m of leaf in view: 2 of 2 detected (100.00%)",

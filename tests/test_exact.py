@@ -5,8 +5,10 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy import ndimage
 
 from rbcdd.exact import (
+    box5_mean,
     column_means,
     histogram_bin,
     mean_var,
@@ -61,3 +63,12 @@ def test_column_means_are_numpys_mean_along_the_first_axis(seed: int, m: int) ->
     a = np.random.default_rng(seed).normal(size=(m, 3)) * 10.0 ** np.arange(-2, 1)
     np.testing.assert_array_equal(column_means(a), np.mean(a, axis=0))
     assert np.isnan(column_means(np.empty((0, 3)))).all()
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 40), st.integers(1, 40))
+def test_box5_mean_is_scipys_uniform_filter_bit_for_bit(seed: int, h: int, w: int) -> None:
+    rng = np.random.default_rng(seed)
+    grid = rng.normal(0.0, 0.05, (h, w)) * (rng.random((h, w)) < 0.7)  # zeros off a plane
+    want = ndimage.uniform_filter(grid, size=5, mode="constant")
+    np.testing.assert_array_equal(box5_mean(grid), want)

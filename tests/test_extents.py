@@ -22,6 +22,7 @@ from rbcdd.clipping import (
 )
 from rbcdd.extents import (
     _band_seen_through,
+    _core_points,
     _cross,
     _fill,
     _fill_kernel,
@@ -392,3 +393,26 @@ def test_a_band_is_seen_through_only_when_returns_come_from_behind_it(
     expected = 0.9 * 0.2 / (2.0 * 3 / 525.0) ** 2  # the slot's returns at this spacing
     got = _band_seen_through(normals, plane, center, axes, size, (0.9, 1.1), expected)
     assert got is want
+
+
+def test_a_far_leafs_core_leaves_out_the_wall_strips_its_inlier_distance_took() -> None:
+    # a leaf 32 columns wide 5 m away under 4 cm of noise, with 7 columns of the wall 6.5 cm in
+    # front of it on either side inside its 11 cm inlier distance, as a far plane takes them;
+    # one stray pixel of the wall further out is the plane's too
+    h, w = 70, 60
+    rng = np.random.default_rng(11)
+    offsets = np.where((np.arange(w) >= 14) & (np.arange(w) < 46), 0.0, 0.065)
+    d = offsets[None, :] + rng.normal(0.0, 0.04, (h, w))
+    cols = np.broadcast_to(np.arange(w), (h, w))
+    rows = np.broadcast_to(np.arange(h)[:, None], (h, w))
+    pts = np.stack([5.0 - d, 1.5 - 0.028 * cols, 0.028 * rows], -1)
+    labels = np.full((h, w), -1)
+    labels[:, 7:53] = 0
+    labels[30, 3] = 0
+    plane = Plane(0, 0, np.array([-1.0, 0.0, 0.0]), 5.0, np.array([5.0, 0.8, 1.0]), 0, 0.04, 0.11)
+    idx = np.flatnonzero(labels.ravel() == 0)
+    core = _core_points(pts.reshape(-1, 3), labels, plane, idx)
+    core_cols = idx[core] % w
+    # the core spans the leaf, give or take two columns, and no wall pixel beyond widens it
+    assert core_cols.min() >= 12 and core_cols.max() <= 47
+    assert np.isin(np.arange(15, 45), core_cols).all()

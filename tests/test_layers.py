@@ -64,6 +64,23 @@ def test_left_over_points_facing_the_robot_obliquely_become_a_layer() -> None:
     assert (out[:, 30:] >= 0).mean() < 0.25
 
 
+def test_a_leaf_strip_beside_its_walls_left_overs_becomes_a_layer_of_its_own() -> None:
+    # nearly 5 m away, 77 degrees off the x axis: the wall's left-over returns at x = 1.07 and a
+    # strip of leaf 5 cm behind, both with 1 cm of noise in x; the wall's tail reaches into
+    # the leaf's shoulder, but once the wall is a layer the leaf stands out of what is left
+    rng = np.random.default_rng(7)
+    wall = _patch(np.full(60, 1.07), -4.2, h=80)
+    leaf = _patch(np.full(7, 1.123), -4.8, h=80)
+    pts = np.concatenate([wall, leaf], axis=1)
+    pts[..., 0] += rng.normal(0.0, 0.01, pts.shape[:2])
+    labels = np.full(pts.shape[:2], -1)
+    out, added = facing_layers_grid(pts, labels, np.ones(pts.shape[:2], bool), SegmentParams())
+    assert added == 2
+    wall_id = np.bincount(out[:, :60][out[:, :60] >= 0]).argmax()
+    leaf_ids = out[:, 60:][out[:, 60:] >= 0]
+    assert (out[:, 60:] >= 0).mean() > 0.5 and wall_id not in set(leaf_ids.tolist())
+
+
 def test_facing_layers_leave_frontal_left_overs_and_labelled_points_alone() -> None:
     pts = _patch(np.full(30, 2.0), 0.15)  # straight ahead: region growing had its chance
     labels = np.full(pts.shape[:2], -1)
@@ -166,7 +183,8 @@ def _facing_reference(
         unspent &= ~near
         t = float(np.median(tp[near])) if near.any() else 0.005
         core = int((dist < 0.5 * t).sum())
-        shoulder = int(((dist >= 0.5 * t) & (dist < 1.5 * t)).sum())
+        free = flat_out[idx] < 0  # the points no layer took
+        shoulder = int(((dist >= 0.5 * t) & (dist < 1.5 * t) & free).sum())
         if core < 1.5 * shoulder or near.sum() < min_size:
             continue
         crop = np.zeros(labels.shape, dtype=bool)

@@ -3,9 +3,11 @@ with the floor out of view, seen from low and ordinary sensor heights."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from scenes import Rect, heading_towards, render, robot_at, wall_with_door
 
+from rbcdd import synth
 from rbcdd.io import make_scan
 from rbcdd.pipeline import detect
 from rbcdd.rules import Decision
@@ -39,6 +41,17 @@ def _decide(
     return detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision
 
 
+def _decide_simulated(spec: synth.SceneSpec, distance: float, angle: float, seed: int) -> Decision:
+    """The decision on a scene of the simulator's seen by its Kinect from ``distance`` m and
+    ``angle`` degrees round the door, 0.9 m up, facing it."""
+    x, y = synth.robot_xy(distance, angle)
+    psi = float(np.degrees(np.arctan2(-y, -x)))
+    pose = synth.SensorPose(x=x, y=y, z=0.9, heading_deg=psi)
+    renderer = synth.Renderer(synth.build_scene(spec))
+    pts = renderer.render(synth.Camera(), pose, synth.NoiseModel(), seed)
+    return detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision
+
+
 @pytest.mark.parametrize("angle", [90.0, 70.0])
 def test_a_shelf_recess_with_the_wall_face_below_it_and_no_floor_in_view_is_not_a_door(
     angle: float,
@@ -55,8 +68,6 @@ def test_a_shelf_recess_with_the_wall_face_below_it_and_no_floor_in_view_is_not_
 
 
 def test_a_sill_bounds_the_height_without_a_floor() -> None:
-    import numpy as np
-
     from rbcdd.extents import Extent
     from rbcdd.rules.checks import _hidden_beyond
 
@@ -107,17 +118,8 @@ def test_a_cased_door_near_five_metres_is_found_through_the_kinects_depth_steps(
 ) -> None:
     # the simulator's Kinect: 4 cm noise and 6-7 cm depth steps against a 7 cm frame and a
     # casing 2 cm proud; the leaf is told from its wall and boxed without the casing's strips
-    import numpy as np
-
-    from rbcdd import synth
-
     spec = synth.SceneSpec(casing=True, casing_width_m=0.07, recess_m=0.07, wall_thickness_m=0.2)
-    x, y = synth.robot_xy(distance, angle)
-    psi = float(np.degrees(np.arctan2(-y, -x)))
-    pose = synth.SensorPose(x=x, y=y, z=0.9, heading_deg=psi)
-    renderer = synth.Renderer(synth.build_scene(spec))
-    pts = renderer.render(synth.Camera(), pose, synth.NoiseModel(), 5)
-    d = detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision
+    d = _decide_simulated(spec, distance, angle, 5)
     assert d.closed_door, d.reason
     assert d.doors[0].width_m == pytest.approx(0.9, abs=0.1)
 
@@ -149,3 +151,26 @@ def test_a_door_too_shallow_for_its_range_says_so_rather_than_guess() -> None:
     assert "may not be told from its wall" in d.reason
     near = _decide(wall_with_door(recess=0.12), 90.0, 1.0, distance=2.0)
     assert all("told from its wall" not in k.detail for c in near.candidates for k in c.checks)
+
+
+@pytest.mark.parametrize(("distance", "angle"), [(4.9, 120.0), (4.8, 60.0), (4.6, 90.0)])
+def test_a_niche_near_five_metres_is_bounded_by_the_wall_face_below_it(
+    distance: float, angle: float
+) -> None:
+    # a niche 0.9 m square and 14 cm deep, its bottom 1.15 m up, under the simulator's Kinect
+    # noise (the wall plane's inlier distance there is 9-11 cm): the face seen running on
+    # below it is 1.3-1.5 inlier distances in front of its back, and says it starts 1.1 m or
+    # more above the floor, not at it ("0.9 m or more" of height would pass for a door's)
+    spec = synth.SceneSpec(
+        state="niche",
+        niche_width_m=0.9,
+        niche_height_m=0.9,
+        niche_bottom_m=1.15,
+        niche_depth_m=0.14,
+        wall_thickness_m=0.2,
+    )
+    d = _decide_simulated(spec, distance, angle, 1)
+    assert not d.closed_door, d.reason
+    back = next(c for c in d.candidates if c.checks[2].passed and c.checks[3].passed)
+    on_floor = next(k for k in back.checks if k.name == "on_floor")
+    assert not on_floor.passed and "the wall face runs on" in on_floor.detail

@@ -58,6 +58,16 @@ NICHE_WIDTH_CLASSES = (("narrow", 0.0, 0.6), ("door-wide", 0.6, 1.4), ("wide", 1
 """Niche widths the false-alarm table tells apart, metres: ``(name, from, to)``."""
 
 
+def _leaf_in_view(t: Truth, least_m: tuple[float, float]) -> bool:
+    """Is a scan known to show at least ``least_m`` (width, height, metres) of the leaf?"""
+    return (
+        t.leaf_seen_m is not None
+        and t.leaf_seen_height_m is not None
+        and t.leaf_seen_m >= least_m[0]
+        and t.leaf_seen_height_m >= least_m[1]
+    )
+
+
 @dataclass(frozen=True)
 class Cell:
     """One cell of a rate table: ``hits`` of ``n`` scans."""
@@ -186,10 +196,16 @@ class EvalReport:
             if r.truth is not None and r.truth.closed
         ]
 
-    def detection_by_distance_band(self) -> dict[str, Cell]:
+    def detection_by_distance_band(
+        self, least_m: tuple[float, float] | None = None
+    ) -> dict[str, Cell]:
         """Closed-door detection by distance band, the protocol's and beyond
-        (:data:`rbcdd.regions.DISTANCE_BANDS`), every band present."""
-        return _by_band(self._closed(), lambda t: distance_band_of(t.distance_m), DISTANCE_BANDS)
+        (:data:`rbcdd.regions.DISTANCE_BANDS`), every band present; with ``least_m`` (width,
+        height, metres), over the scans known to show at least that much of the leaf."""
+        closed = self._closed()
+        if least_m is not None:
+            closed = [(t, found) for t, found in closed if _leaf_in_view(t, least_m)]
+        return _by_band(closed, lambda t: distance_band_of(t.distance_m), DISTANCE_BANDS)
 
     def detection_by_sensor_height(self) -> dict[str, Cell]:
         """Closed-door detection by the sensor's height (:data:`SENSOR_HEIGHT_BANDS`)."""
@@ -209,14 +225,7 @@ class EvalReport:
     def detection_leaf_in_view(self, least_m: tuple[float, float] = LEAF_IN_VIEW_M) -> Cell:
         """Closed-door detection over the scans known to show at least ``least_m`` (width,
         height, metres) of the leaf."""
-        hits = [
-            found
-            for t, found in self._closed()
-            if t.leaf_seen_m is not None
-            and t.leaf_seen_height_m is not None
-            and t.leaf_seen_m >= least_m[0]
-            and t.leaf_seen_height_m >= least_m[1]
-        ]
+        hits = [found for t, found in self._closed() if _leaf_in_view(t, least_m)]
         return Cell(len(hits), sum(hits))
 
     def false_positive_by_sensor_height(self) -> dict[str, dict[str, Cell]]:

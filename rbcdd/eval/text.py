@@ -65,13 +65,19 @@ def _rate_rows(title: str, head: str, cells: Mapping[str, Cell]) -> list[str]:
 
 def format_field(report: EvalReport) -> list[str]:
     """The extended protocol's tables, each where the scans carry what it counts: detection by
-    distance band (when any scan lies beyond 3.5 m), by sensor height, by heading error, over
-    the doors with :data:`LEAF_IN_VIEW_M` of leaf in view; false alarms by sensor height and
-    on niches by kind and width."""
+    distance band (when any scan lies beyond 3.5 m; again over the doors with
+    :data:`LEAF_IN_VIEW_M` of leaf in view), by sensor height, by heading error, over the doors
+    with that much leaf in view; false alarms by sensor height and on niches by kind and
+    width."""
     lines: list[str] = []
     bands = report.detection_by_distance_band()
     if any(bands[b].n for b in FAR_BANDS):
         lines += _rate_rows("Closed-door detection by distance band (m)", "Band", bands)
+        in_view = report.detection_by_distance_band(LEAF_IN_VIEW_M)
+        if any(c.n for c in in_view.values()):
+            w, h = LEAF_IN_VIEW_M
+            title = f"Closed-door detection by distance band (m), {w:.1f} x {h:.1f} m of leaf seen"
+            lines += _rate_rows(title, "Band", in_view)
     heights = report.detection_by_sensor_height()
     if any(c.n for c in heights.values()):
         lines += _rate_rows("Closed-door detection by sensor height (m)", "Height", heights)

@@ -42,7 +42,7 @@ from rbcdd.rules.geometry import (
 )
 from rbcdd.rules.reveals import reveal_in, reveal_zone
 
-_FACE_NOISE_RATIO = 2.0  # a wall face this many inlier distances in front bounds a foot
+_FACE_NOISE_RATIO = 1.25  # a wall face this many inlier distances in front bounds a foot
 
 
 @dataclass(frozen=True)
