@@ -36,7 +36,6 @@ _Z = np.array([0.0, 0.0, 1.0])
 # noise) is boxed on its core points (_core_points), not on every inlier
 _CORE_THRESHOLD_M = 0.05
 _CORE_SHARE = 0.35
-_CORE_WINDOW = 5
 _CORE_FILL = 0.4  # of the window that must be the plane's: a stray pixel alone is no core
 
 
@@ -392,15 +391,15 @@ def _band_seen_through(
 
 def _core_points(pts: np.ndarray, labels: np.ndarray, p: Plane, idx: np.ndarray) -> np.ndarray:
     """(M,) bool over plane ``p``'s points (flat indices ``idx`` into the grid ``labels``):
-    those whose ``_CORE_WINDOW`` x ``_CORE_WINDOW`` neighbourhood of the plane's points lies
-    within ``_CORE_SHARE`` of its inlier distance of it on average.
+    those whose 5 x 5 neighbourhood of the plane's points lies within ``_CORE_SHARE`` of its
+    inlier distance of it on average.
 
     A far plane's inlier distance is as wide as its noise, as deep as a frame: the strips of
     a casing or a jamb beside a leaf fall within it and would widen its box. A strip's returns
-    stand off the plane together, a surface's noise averages out over a neighbourhood: 5 x 5
-    of them, as a 3 x 3 mean still keeps a strip pixel in twenty at 5 m. A neighbourhood
-    less than ``_CORE_FILL`` the plane's (a stray pixel) is no core, nor is a point fewer than
-    half of whose neighbours are.
+    stand off the plane together, a surface's noise averages out over a neighbourhood (a
+    3 x 3 mean still keeps a strip pixel in twenty at 5 m). A neighbourhood less than
+    ``_CORE_FILL`` the plane's (a stray pixel) is no core, nor is a point fewer than half of
+    whose neighbours are.
     """
     w = labels.shape[1]
     rows, cols = idx // w, idx % w
