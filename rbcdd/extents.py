@@ -410,15 +410,16 @@ def _core_points(pts: np.ndarray, labels: np.ndarray, p: Plane, idx: np.ndarray)
     grid[rows - r0, cols - c0] = pts[idx] @ p.normal + p.offset
     mask[rows - r0, cols - c0] = 1.0
     at = (rows - r0, cols - c0)
-    core = _core_kernel(grid, mask, _CORE_SHARE * p.threshold)[at]
+    # the constant is passed, not read by the kernel, which would freeze it when compiled
+    core = _core_kernel(grid, mask, _CORE_SHARE * p.threshold, _CORE_FILL)[at]
     return core if core.sum() >= 3 else np.ones(len(idx), dtype=bool)
 
 
 @njit(cache=True)
-def _core_kernel(grid: np.ndarray, mask: np.ndarray, cut: float) -> np.ndarray:
+def _core_kernel(grid: np.ndarray, mask: np.ndarray, cut: float, fill: float) -> np.ndarray:
     """:func:`_core_points` on the plane's crop: distances ``grid`` (h, w; m, 0 off the plane)
     and ``mask`` (h, w; 1 on the plane); a point is core when its window's mean distance is
-    under ``cut`` with ``_CORE_FILL`` of the window the plane's, and half or more of the
+    under ``cut`` with ``fill`` of the window the plane's, and half or more of the
     window's plane points are core so (the windows are ``ndimage.uniform_filter``'s, bit for
     bit, :func:`rbcdd.exact.box5_mean`)."""
     total = box5_mean(grid)
@@ -429,7 +430,7 @@ def _core_kernel(grid: np.ndarray, mask: np.ndarray, cut: float) -> np.ndarray:
         for j in range(w):
             if mask[i, j] > 0:
                 mean = total[i, j] / max(count[i, j], 1e-9)
-                if abs(mean) < cut and count[i, j] >= _CORE_FILL:
+                if abs(mean) < cut and count[i, j] >= fill:
                     flags[i, j] = 1.0
     share = box5_mean(flags)
     core = np.zeros((h, w), dtype=np.bool_)
