@@ -41,12 +41,20 @@ def _decide(
     return detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision
 
 
-def _decide_simulated(spec: synth.SceneSpec, distance: float, angle: float, seed: int) -> Decision:
+def _decide_simulated(
+    spec: synth.SceneSpec,
+    distance: float,
+    angle: float,
+    seed: int,
+    sensor_height: float = 0.9,
+    pitch: float = 0.0,
+) -> Decision:
     """The decision on a scene of the simulator's seen by its Kinect from ``distance`` m and
-    ``angle`` degrees round the door, 0.9 m up, facing it."""
+    ``angle`` degrees round the door, ``sensor_height`` m up, facing it, pitched ``pitch``
+    degrees down."""
     x, y = synth.robot_xy(distance, angle)
     psi = float(np.degrees(np.arctan2(-y, -x)))
-    pose = synth.SensorPose(x=x, y=y, z=0.9, heading_deg=psi)
+    pose = synth.SensorPose(x=x, y=y, z=sensor_height, heading_deg=psi, pitch_deg=pitch)
     renderer = synth.Renderer(synth.build_scene(spec))
     pts = renderer.render(synth.Camera(), pose, synth.NoiseModel(), seed)
     return detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision
@@ -174,3 +182,43 @@ def test_a_niche_near_five_metres_is_bounded_by_the_wall_face_below_it(
     back = next(c for c in d.candidates if c.checks[2].passed and c.checks[3].passed)
     on_floor = next(k for k in back.checks if k.name == "on_floor")
     assert not on_floor.passed and "the wall face runs on" in on_floor.detail
+
+
+@pytest.mark.parametrize(
+    ("distance", "angle", "pitch"),
+    [(1.9, 90.0, 1.0), (2.0, 90.0, 0.0), (2.0, 75.0, 0.0), (2.1, 90.0, 0.0)],
+)
+def test_a_niche_seen_from_above_with_its_sill_at_the_image_border_is_not_a_door(
+    distance: float, angle: float, pitch: float
+) -> None:
+    # a niche 0.8 m wide, 0.98 m tall and 17 cm deep, its bottom 0.67 m up, seen from a mast
+    # 1.5 m high about 2 m away: the floor is out of view and the image ends at the niche's
+    # sill (a strip of returns a few rows deep, or a plane too narrow to fit level) or just
+    # below it, where the wall face starts. Either bounds the back's foot: it is a niche
+    # about 1 m tall, not "0.98 m or more" of a door's leaf
+    spec = synth.SceneSpec(
+        state="niche",
+        niche_width_m=0.8,
+        niche_height_m=0.98,
+        niche_bottom_m=0.67,
+        niche_depth_m=0.17,
+        wall_thickness_m=0.25,
+    )
+    d = _decide_simulated(spec, distance, angle, 1, sensor_height=1.5, pitch=pitch)
+    assert not d.closed_door, d.reason
+    back = next(c for c in d.candidates if c.checks[2].passed and c.checks[3].passed)
+    up = next(k for k in back.checks if k.name == "height")
+    assert not up.passed and up.value == pytest.approx(0.98, abs=0.03)
+    assert back.height_interval[1] < 1.1
+
+
+@pytest.mark.parametrize("distance", [2.0, 3.7])
+def test_a_door_seen_from_a_mast_with_its_foot_out_of_view_or_its_floor_in_the_frame_is_a_door(
+    distance: float,
+) -> None:
+    # from 1.5 m up the floor comes into view about 3.8 m out: at 2 m the leaf's foot is cut
+    # by the image border, at 3.7 m only a strip of floor inside the frame is seen
+    spec = synth.SceneSpec(state="closed", recess_m=0.15, wall_thickness_m=0.22)
+    for angle in (90.0, 75.0):
+        d = _decide_simulated(spec, distance, angle, 1, sensor_height=1.5)
+        assert d.closed_door, d.reason

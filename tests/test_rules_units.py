@@ -33,6 +33,7 @@ from rbcdd.rules import (
     fill,
     geometry,
     height,
+    ledge_at_foot,
     on_floor,
     parallel,
     recess,
@@ -109,9 +110,10 @@ def _around(
     jambs: Sequence[Plane] = (),
     extension: dict[int, np.ndarray] | None = None,
     seen: np.ndarray | None = None,
+    ledges: Sequence[Plane] = (),
 ) -> Surroundings:
     seen = np.zeros((0, 3)) if seen is None else seen
-    return Surroundings(walls, jambs, members or {}, extension or {}, seen)
+    return Surroundings(walls, jambs, members or {}, extension or {}, seen, ledges)
 
 
 # rule 1 -------------------------------------------------------------------------------------
@@ -386,7 +388,7 @@ def test_a_cut_bottom_edge_with_the_wall_face_below_it_is_measured_against_the_f
     # a niche seen with its foot cut (the image border here) and the wall face running on
     # below it: the opening ends where the face starts, whatever cut the edge
     niche = _box(center=(2.0, 0.0, 1.5), **_clipped("bottom", "border"))  # foot at z = 0.5
-    face = FaceBelow(run_m=0.5, recess_m=0.25)
+    face = FaceBelow(run_m=0.5, recess_m=0.25, gap_m=0.05)
     assert on_floor(niche, 0.0, 0.25, P).detail == "bottom edge not seen"  # without the face
     k = on_floor(niche, 0.0, 0.25, P, face)
     hidden = geometry._hidden_strip(niche, 1, -1, 0.25)  # seen from below: the face's strip
@@ -401,8 +403,44 @@ def test_a_cut_bottom_edge_with_the_wall_face_below_it_is_measured_against_the_f
     assert on_floor(low, -1.5, 0.25, P, face).value == pytest.approx(0.5)
     # a face at another depth than the wall beside the plane (a cabinet front before a door's
     # foot) bounds nothing: the edge may run on behind it
-    cabinet = FaceBelow(run_m=0.8, recess_m=0.45)
+    cabinet = FaceBelow(run_m=0.8, recess_m=0.45, gap_m=0.05)
     assert on_floor(niche, 0.0, 0.25, P, cabinet).detail == "bottom edge not seen"
+
+    # the face seen below ends the opening: a foot cut by a shallower occluder (a sill's
+    # returns) runs on at most to where the face starts
+    sill_cut = _box(height_m=1.0, center=(2.0, 0.0, 1.0), **_clipped("bottom", "occluded", 0.05))
+    support = SideSupport(WALL, WALL)
+    assert height(sill_cut, support, WALLS_PTS, None, P, 0.25).interval[1] == math.inf
+    close = FaceBelow(run_m=0.1, recess_m=0.25, gap_m=0.03)
+    k = height(sill_cut, support, WALLS_PTS, None, P, 0.25, close)
+    assert k.interval == pytest.approx((1.0, 1.0 + 0.03 + geometry._EDGE_SLACK_M))
+    assert not k.check.passed
+
+
+def _ledge(pid: int, pts: np.ndarray, tilt_deg: float = 0.0) -> Plane:
+    """A plane within ``tilt_deg`` of level (its normal up, tipped towards the sensor) through
+    the centroid of ``pts``."""
+    t = math.radians(tilt_deg)
+    normal = np.array([-math.sin(t), 0.0, math.cos(t)])
+    c = pts.mean(axis=0)
+    return Plane(pid, pid, normal, -float(normal @ c), c, len(pts), 0.003, 0.01)
+
+
+def test_the_level_strip_a_foot_stands_on_inside_its_frame_is_found() -> None:
+    # the leaf's foot at z = -1 (box centred 1 m up from it), the wall face 0.1 m in front
+    box = _box(center=(2.0, 0.0, 0.0))
+    sill = _grid((1.9, 2.0), (-0.4, 0.4), (-1.0, -1.0), n=8)  # the strip inside the frame
+    around = _around(members={3: sill}, ledges=[_ledge(3, sill, tilt_deg=15.0)])
+    assert ledge_at_foot(DOOR, box, around, 0.1, P) == pytest.approx(-1.0)
+    # a floor in front of the wall face, a strip the foot stands clear of by more than
+    # max_floor_gap_m, or too few returns: none of them
+    for pts in (
+        _grid((1.0, 1.8), (-0.4, 0.4), (-1.0, -1.0), n=8),
+        _grid((1.9, 2.0), (-0.4, 0.4), (-1.0 - P.max_floor_gap_m - 0.02,) * 2, n=8),
+        _grid((1.9, 2.0), (-0.4, 0.4), (-1.0, -1.0), n=4),
+    ):
+        other = _around(members={3: pts}, ledges=[_ledge(3, pts)])
+        assert ledge_at_foot(DOOR, box, other, 0.1, P) is None
 
 
 # the wall-support search --------------------------------------------------------------------

@@ -4,6 +4,7 @@ the check and the interval of sizes judged), :func:`fill` and :func:`on_floor`."
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 
@@ -265,7 +266,9 @@ def height(
     head jamb or the wall face below the opening (a sill, at the frame depth ``recess_m``,
     rule 3's value, or that of the face seen running on below it, ``below``) hides, or the
     stretch up to a supporting wall running on just beyond an
-    edge lost in missing returns; a clipped bottom edge reaches at most down to the floor;
+    edge lost in missing returns; a clipped bottom edge reaches at most down to the floor,
+    and at most to where the wall face seen running on directly below it starts (``below``:
+    whatever cut the edge, the sill's own returns included, the opening ends there);
     otherwise without bound. The wall face seen directly above and below bounds an opening
     as the walls beside it do.
     """
@@ -273,12 +276,17 @@ def height(
     h_lo = float(e.size[1])
     supports = [(s.recess_m, members[s.plane_id]) for s in support if s is not None and s.is_plane]
     h_hi = h_lo
+    note = ""
     if e.clipped.get("top"):
         h_hi += _hidden_beyond(e, "top", supports, None, params)
     if e.clipped.get("bottom"):
         extra = _hidden_beyond(e, "bottom", supports, _sill_depth(e, recess_m, below), params)
         if floor_z is not None:  # a hidden bottom edge is at most down at the floor
             extra = min(extra, max(0.0, _foot_z(e) - floor_z) + _EDGE_SLACK_M)
+        if below is not None and max(0.0, below.gap_m) + _EDGE_SLACK_M < extra:
+            # the opening ends where the wall face below it starts
+            extra = max(0.0, below.gap_m) + _EDGE_SLACK_M
+            note = f"; the wall face below starts {below.gap_m:.2f} m under its foot"
         h_hi += extra
     check = _interval_check(
         4,
@@ -289,6 +297,8 @@ def height(
         params.height_tol_m,
         params.min_seen_fraction,
     )
+    if note:
+        check = dataclasses.replace(check, detail=check.detail + note)
     return SizeCheck(check, (h_lo, h_hi))
 
 

@@ -25,6 +25,7 @@ from rbcdd.rules.checks import (
 from rbcdd.rules.geometry import (
     _FLOOR_BELOW_M,
     _FLOOR_ROLE_TOL_M,
+    _LEDGE_TILT_DEG,
     _MAX_WALL_SAMPLES,
     _angle_from_x,
     _clamp,
@@ -41,6 +42,7 @@ from rbcdd.rules.support import (
     SideSupport,
     Surroundings,
     face_below,
+    ledge_at_foot,
     wall_behind,
     wall_extensions,
     wall_support,
@@ -84,7 +86,9 @@ def decide(
     # points than the floor beyond it
     floors = [p for p in floors if p.n_points >= params.min_door_points] or floors
     floor = min(floors, key=lambda p: p.centroid[2]) if floors else None
-    around = Surroundings(walls, jambs, members, extension, seen)
+    cos_ledge = math.cos(math.radians(_LEDGE_TILT_DEG))
+    ledges = [p for p in planes.planes if abs(p.normal[2]) > cos_ledge]
+    around = Surroundings(walls, jambs, members, extension, seen, ledges)
     results = [
         evaluate_candidate(p, ext[p.id], around, params, _floor_under(floor, ext[p.id]))
         for p in cands
@@ -203,7 +207,20 @@ def evaluate_candidate(
         # the wall face runs on below that horizontal plane (a niche's sill, a shelf board):
         # it is not the floor under this plane
         floor_z = None
+    ledge = None
+    if framed and floor_z is None and below is None and depth.value is not None:
+        # no floor plane under it: a strip of what its foot stands on may still be in view
+        ledge = ledge_at_foot(door, e, around, depth.value, params)
+        floor_z = ledge
     up = height(e, support, around.members, floor_z, params, depth.value, below)
+    if ledge is not None:
+        up = up._replace(
+            check=dataclasses.replace(
+                up.check,
+                detail=f"{up.check.detail}; the foot stands on a level strip {ledge:+.2f} m "
+                "high inside the frame (a floor, or a sill)",
+            )
+        )
     checks: tuple[Check, ...] = (
         *first,
         depth,

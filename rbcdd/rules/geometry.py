@@ -24,6 +24,7 @@ _RECESS_COS = math.cos(math.radians(45.0))  # walls this near parallel to a plan
 
 
 _FLOOR_BELOW_M = 0.3  # a horizontal plane this far below the sensor is floor, not a table top
+_LEDGE_TILT_DEG = 30.0  # a strip of floor or sill a few returns deep fits this far off level
 
 
 _SCREENED_SHARE = 0.9  # of a door edge's length occluded by what screens that side

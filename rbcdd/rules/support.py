@@ -28,6 +28,7 @@ from rbcdd.rules.geometry import (
     _EXTENSION_MIN_POINTS,
     _EXTENSION_TOL_FACTOR,
     _EXTENSION_TOL_MIN_M,
+    _FLOOR_BELOW_M,
     _JAMB_COS,
     _MAX_WALL_SAMPLES,
     _OCCLUDING_EDGE_ID,
@@ -58,6 +59,7 @@ class Surroundings:
     extension : wall id -> (M, 3) returns in no plane on the wall's plane
         (:func:`wall_extensions`).
     seen : (N, 3) every valid return, metres, aligned frame.
+    ledges : the planes within ``_LEDGE_TILT_DEG`` of level (:func:`ledge_at_foot`).
     """
 
     walls: Sequence[Plane]
@@ -65,6 +67,7 @@ class Surroundings:
     members: Mapping[int, np.ndarray]
     extension: Mapping[int, np.ndarray]
     seen: np.ndarray
+    ledges: Sequence[Plane] = ()
 
 
 class Support(NamedTuple):
@@ -221,10 +224,12 @@ def _wall_above(
 
 class FaceBelow(NamedTuple):
     """The wall face running on directly below a plane's bottom edge (:func:`face_below`):
-    how far down it runs from the edge (m) and how far in front of the plane it stands (m)."""
+    how far down it runs from the edge (m), how far in front of the plane it stands (m), and
+    how far below the edge its returns start (m, + below)."""
 
     run_m: float
     recess_m: float
+    gap_m: float
 
 
 def face_below(
@@ -252,12 +257,53 @@ def face_below(
             continue  # within the planes' noise (far away) the face may be the plane's own foot
         rel = (around.members[w.id] - e.center) @ e.axes[:, :2]
         below = -rel[(np.abs(rel[:, 0]) <= 0.8 * half[0]) & (rel[:, 1] < -half[1]), 1] - half[1]
-        if len(below) < _EXTENSION_MIN_POINTS or float(np.percentile(below, 2)) > params.max_gap_m:
+        if len(below) < _EXTENSION_MIN_POINTS:
+            continue
+        gap = float(np.percentile(below, 2))
+        if gap > params.max_gap_m:
             continue
         run = float(np.percentile(below, 98))
         if best is None or run > best.run_m:
-            best = FaceBelow(run, r)
+            best = FaceBelow(run, r, gap)
     return best
+
+
+def ledge_at_foot(
+    door: Plane, e: Extent, around: Surroundings, recess_m: float, params: RuleParams
+) -> float | None:
+    """Height (m, median) of the level surface a plane's foot stands on inside its frame: the
+    returns of a plane within ``_LEDGE_TILT_DEG`` of level (``around.ledges``) under the
+    middle of the box's width, within ``max_floor_gap_m`` of its bottom edge's height, between
+    the plane and the wall face ``recess_m`` in front of it, and ``_FLOOR_BELOW_M`` or more
+    below the sensor. None when no such plane has ``_EXTENSION_MIN_POINTS`` returns there.
+
+    With no floor plane in view, what the foot stands on can still be: a sensor looking down
+    into a recess sees a strip of it a few returns deep, too narrow to fit level (a strip
+    15 cm deep fits 10-20 degrees off), whose near edge the image's border may cut at the
+    wall's line. Under a door it is the floor, under a niche its sill; either way the opening
+    ends there, which bounds how far a clipped bottom edge can run on.
+    """
+    half = e.size / 2
+    foot = -half[1]
+    slack = max(door.threshold, _EDGE_SLACK_M)
+    best: tuple[int, float] | None = None
+    for p in around.ledges:
+        if p.id == door.id:
+            continue
+        pts = around.members[p.id]
+        rel = (pts - e.center) @ e.axes[:, :2]
+        front = door.distance(pts)
+        sel = (
+            (np.abs(rel[:, 0]) <= 0.8 * half[0])
+            & (np.abs(rel[:, 1] - foot) <= params.max_floor_gap_m)
+            & (front >= -slack)
+            & (front <= recess_m + slack)
+            & (pts[:, 2] < -_FLOOR_BELOW_M)
+        )
+        n = int(sel.sum())
+        if n >= _EXTENSION_MIN_POINTS and (best is None or n > best[0]):
+            best = (n, float(np.median(pts[sel, 2])))
+    return None if best is None else best[1]
 
 
 def wall_support(door: Plane, e: Extent, around: Surroundings, params: RuleParams) -> SideSupport:
