@@ -120,6 +120,23 @@ def test_table2_cells(labelled: EvalReport) -> None:
     assert sum(c.n for c in t.values()) == 5  # scan 5 has no position: only in the total
 
 
+def _ci(n: int, hits: int) -> tuple[float, float]:
+    ci = Cell(n, hits).interval()
+    assert ci is not None
+    return ci
+
+
+def test_a_rates_wilson_interval_holds_it_and_widens_as_scans_get_fewer() -> None:
+    assert _ci(352, 1) == pytest.approx((0.000502, 0.015915), abs=2e-6)
+    assert _ci(352, 0) == pytest.approx((0.0, 0.010796), abs=2e-6)
+    assert _ci(10, 10)[1] == 1.0
+    assert Cell(0, 0).interval() is None
+    for n, hits in ((352, 2), (100, 1), (3180, 3047), (5, 4)):
+        lo, hi = _ci(n, hits)
+        assert lo < hits / n < hi
+    assert _ci(1056, 3)[1] - _ci(1056, 3)[0] < _ci(352, 1)[1] - _ci(352, 1)[0]
+
+
 def test_false_positive_rates_by_state(labelled: EvalReport) -> None:
     fp = labelled.false_positive_rates()
     assert list(fp) == list(NEGATIVE_STATES)

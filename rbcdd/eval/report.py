@@ -80,6 +80,18 @@ class Cell:
         """``hits / n``, None when there are no scans."""
         return self.hits / self.n if self.n else None
 
+    def interval(self, z: float = 1.96) -> tuple[float, float] | None:
+        """Wilson score interval of the rate (``z`` 1.96: 95%), None when there are no scans.
+
+        A rate of a few hits in a few hundred scans is uncertain by as much as it is large:
+        1 false alarm in 352 scans is 0.28%, with a 95% interval of 0.05-1.59%."""
+        if not self.n:
+            return None
+        p, n, z2 = self.hits / self.n, self.n, z * z
+        centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+        half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+        return max(0.0, centre - half), min(1.0, centre + half)
+
 
 def _stats(values: Sequence[float]) -> dict[str, float | int | None]:
     if not values:

@@ -15,6 +15,12 @@ def percent(rate: float | None) -> str:
     return "—" if rate is None else f"{100 * rate:.2f}%"
 
 
+def _interval(cell: Cell) -> str:
+    """A rate's Wilson 95% interval, in percent."""
+    ci = cell.interval()
+    return "—" if ci is None else f"{100 * ci[0]:.2f}-{100 * ci[1]:.2f}%"
+
+
 def _m(v: float | int | None) -> str:
     return "—" if v is None else f"{v:.3f}"
 
@@ -204,12 +210,12 @@ def format_report(report: EvalReport) -> str:
         ]
     lines += format_field(report)
     lines.append("False positives by negative state")
-    rows = [["State", "NOS", "False alarms", "Rate"]]
+    rows = [["State", "NOS", "False alarms", "Rate", "95% interval"]]
     for state, cell in report.false_positive_rates().items():
-        rows.append([state, str(cell.n), str(cell.hits), percent(cell.rate)])
+        rows.append([state, str(cell.n), str(cell.hits), percent(cell.rate), _interval(cell)])
     fp = report.false_positives()
-    rows.append(["Total", str(fp.n), str(fp.hits), percent(fp.rate)])
-    lines += _table(rows, [False, True, True, True])
+    rows.append(["Total", str(fp.n), str(fp.hits), percent(fp.rate), _interval(fp)])
+    lines += _table(rows, [False, True, True, True, True])
     ce, se = report.center_error(), report.size_error()
     lines += [
         "",
