@@ -183,12 +183,11 @@ def app_steps(bag: Path, steps: int) -> tuple[list[float], list[float]]:
     from benchmarks.app_latency import (
         _INSTRUMENT,
         _RESET,
-        CHROMIUM,
-        CHROMIUM_ARGS,
         _collect,
         _settle,
         _slider,
     )
+    from benchmarks.browser import CHROMIUM, CHROMIUM_ARGS
 
     handle = serve(str(bag), port=0, block=False)
     fresh: list[float] = []
