@@ -19,16 +19,6 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 IMAGES = ROOT / "docs" / "images"
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
 VIEWPORT = {"width": 1280, "height": 800}
 
 
@@ -45,10 +35,12 @@ def main() -> int:
     except ImportError:
         print("screenshots need Playwright: pip install playwright", file=sys.stderr)
         return 2
+    sys.path.insert(0, str(ROOT))
+    from benchmarks.browser import CHROMIUM, CHROMIUM_ARGS
+
     if not Path(CHROMIUM).exists():
         print(f"screenshots need {CHROMIUM}: apt-get install chromium", file=sys.stderr)
         return 2
-    sys.path.insert(0, str(ROOT))
     from app.main import serve
 
     IMAGES.mkdir(parents=True, exist_ok=True)
@@ -85,6 +77,7 @@ def timeline(serve: Any) -> None:
     from playwright.sync_api import sync_playwright
 
     from app.doors import track_label
+    from benchmarks.browser import CHROMIUM, CHROMIUM_ARGS
     from rbcdd.synth.drive import random_drive
     from rbcdd.synth.record import write_drive
 
