@@ -134,17 +134,38 @@ def facing_layers_grid(
     )
     if len(idx) < params.min_region_size:
         return labels, 0
-    out, added = _facing_kernel(idx, xp, tp, labels, params.min_region_size)
+    out, added = _facing_kernel(
+        idx,
+        xp,
+        tp,
+        labels,
+        params.min_region_size,
+        _FACING_PROMINENCE,
+        _FACING_BIN_M,
+        _FACING_MAX_LAYERS,
+        _FACING_TOL_M,
+    )
     return out, int(added)
 
 
 @njit(cache=True)
 def _facing_kernel(
-    idx: np.ndarray, xp: np.ndarray, tp: np.ndarray, labels: np.ndarray, min_size: int
+    idx: np.ndarray,
+    xp: np.ndarray,
+    tp: np.ndarray,
+    labels: np.ndarray,
+    min_size: int,
+    prominence: float,
+    bin_m: float,
+    max_layers: int,
+    tol_m: float,
 ) -> tuple[np.ndarray, int]:
     """:func:`facing_layers_grid`'s layers of the left-over points (:func:`_left_over_kernel`:
     flat pixel indices ``idx`` (M,, ascending), x ``xp`` (M,; m) and tolerance ``tp`` (M,; m))
-    added to a copy of ``labels`` (h, w), and how many.
+    added to a copy of ``labels`` (h, w), and how many: up to ``max_layers`` peaks of a
+    histogram of ``bin_m`` bins, each a layer when it stands ``prominence`` times out of its
+    shoulders (``tol_m``: the tolerance of a peak with no point near it). The constants come
+    as arguments: a compiled kernel would freeze a module constant it read.
 
     Each peak is found as numpy found it: bins ``np.arange(min, max + 2 bins, bin)`` of the
     unspent points' x (start plus i times the first step), ``np.histogram``'s counts over
@@ -169,7 +190,7 @@ def _facing_kernel(
     n_unspent = m
     near_idx = np.empty(m, dtype=np.int64)
     near_tp = np.empty(m)
-    for _ in range(_FACING_MAX_LAYERS):
+    for _ in range(max_layers):
         if n_unspent < min_size:
             break
         lo, hi = np.inf, -np.inf
@@ -178,9 +199,9 @@ def _facing_kernel(
                 lo, hi = min(lo, xp[q]), max(hi, xp[q])
         # np.arange's edges: ceil((stop - start) / bin) of them (at least 2, as they run two
         # bins past the values), start plus i times the first step taken
-        n_edges = math.ceil((hi + 2 * _FACING_BIN_M - lo) / _FACING_BIN_M)
+        n_edges = math.ceil((hi + 2 * bin_m - lo) / bin_m)
         edges = np.empty(n_edges)
-        edges[0], edges[1] = lo, lo + _FACING_BIN_M
+        edges[0], edges[1] = lo, lo + bin_m
         step = edges[1] - edges[0]
         for k in range(2, n_edges):
             edges[k] = lo + k * step
@@ -215,7 +236,7 @@ def _facing_kernel(
                     best, k_best = s, k
         if best < min_size:
             break
-        peak = edges[k_best] + _FACING_BIN_M / 2
+        peak = edges[k_best] + bin_m / 2
         n_near = 0
         for q in range(m):
             # whatever happens, this peak is spent
@@ -226,7 +247,7 @@ def _facing_kernel(
         n_unspent -= n_near
         # a layer stands out of its surroundings in x; a surface whose x runs through a range
         # fills the shoulders beside the peak as densely as the peak itself
-        t = median_kernel(near_tp[:n_near].copy()) if n_near else _FACING_TOL_M
+        t = median_kernel(near_tp[:n_near].copy()) if n_near else tol_m
         core = shoulder = 0
         for q in range(m):
             d = abs(xp[q] - peak)
@@ -234,7 +255,7 @@ def _facing_kernel(
                 core += 1
             elif d < 1.5 * t and flat_out[idx[q]] < 0:
                 shoulder += 1
-        if core < _FACING_PROMINENCE * shoulder or n_near < min_size:
+        if core < prominence * shoulder or n_near < min_size:
             continue
         found = _patches_kernel(near_idx[:n_near], w, min_size, flat_out, next_id)
         next_id += found

@@ -11,6 +11,10 @@ from hypothesis import strategies as st
 from scipy import ndimage
 
 from rbcdd.layers import (
+    _FACING_BIN_M,
+    _FACING_MAX_LAYERS,
+    _FACING_PROMINENCE,
+    _FACING_TOL_M,
     _band_rows_kernel,
     _bounding_boxes_kernel,
     _facing_kernel,
@@ -220,7 +224,17 @@ def test_facing_kernel_is_the_numpy_peak_loop(seed: int) -> None:
         pts, labels, valid, params.edge_base_m, params.edge_quad, math.cos(math.radians(55.0))
     )
     for min_size in (5, 20, 60):
-        got, n_got = _facing_kernel(idx, xp, tp, labels, min_size)
+        got, n_got = _facing_kernel(
+            idx,
+            xp,
+            tp,
+            labels,
+            min_size,
+            _FACING_PROMINENCE,
+            _FACING_BIN_M,
+            _FACING_MAX_LAYERS,
+            _FACING_TOL_M,
+        )
         want, n_want = _facing_reference(idx, xp, tp, labels, min_size)
         assert n_got == n_want
         np.testing.assert_array_equal(got, want)

@@ -243,18 +243,21 @@ def pointcloud2_points(msg: Any) -> tuple[np.ndarray, np.ndarray | None]:
         names.append("colour")
         formats.append(order + "u4")  # the packed bits, whatever type the field claims
         offsets.append(fields[colour][0])
-    record = np.dtype(
-        {"names": names, "formats": formats, "offsets": offsets, "itemsize": point_step}
-    )
-    points = np.ndarray(
-        (height, width), dtype=record, buffer=data, strides=(row_step, point_step)
-    ).reshape(shape)
+    points = None
+    if colour or not fast:  # one strided view of the fields the word pass does not read
+        record = np.dtype(
+            {"names": names, "formats": formats, "offsets": offsets, "itemsize": point_step}
+        )
+        points = np.ndarray(
+            (height, width), dtype=record, buffer=data, strides=(row_step, point_step)
+        ).reshape(shape)
     if fast:
         # the usual layout (float32 x, y, z on 4-byte boundaries): one pass over the words
         words = data[: len(data) // 4 * 4].view(np.float32)
         ox, oy, oz, ps, rs = (v // 4 for v in steps)
         xyz = _float32_xyz_kernel(words, height, width, rs, ps, ox, oy, oz).reshape(*shape, 3)
     else:
+        assert points is not None
         xyz = np.empty((*shape, 3), dtype=np.float32)
         with np.errstate(over="ignore", invalid="ignore"):  # float64 beyond float32: no return
             for i, axis in enumerate("xyz"):
@@ -262,6 +265,7 @@ def pointcloud2_points(msg: Any) -> tuple[np.ndarray, np.ndarray | None]:
         np.copyto(xyz, np.nan, where=np.isinf(xyz))  # NaN stays NaN
     rgb = None
     if colour:
+        assert points is not None
         bits = points["colour"].astype(np.uint32)
         rgb = np.stack([(bits >> s) & 0xFF for s in (16, 8, 0)], axis=-1).astype(np.uint8)
     return xyz, rgb
