@@ -10,7 +10,7 @@ from scenes import Rect, heading_towards, render, robot_at, wall_with_door
 from rbcdd import synth
 from rbcdd.io import make_scan
 from rbcdd.pipeline import detect
-from rbcdd.rules import Decision
+from rbcdd.rules import Candidate, Decision
 
 
 def _shelf(
@@ -60,6 +60,27 @@ def _decide_simulated(
     return detect(make_scan(pts, heading_deg=psi, heading_source="cli")).decision
 
 
+def _niche(
+    width: float, height: float, bottom: float, depth: float, wall: float
+) -> synth.SceneSpec:
+    """The simulator's niche ``width`` x ``height`` m, ``bottom`` m up, ``depth`` m deep, in a
+    wall ``wall`` m thick."""
+    return synth.SceneSpec(
+        state="niche",
+        niche_width_m=width,
+        niche_height_m=height,
+        niche_bottom_m=bottom,
+        niche_depth_m=depth,
+        wall_thickness_m=wall,
+    )
+
+
+def _framed(d: Decision) -> Candidate:
+    """The first candidate whose recess and width checks pass: the recess's back, whose other
+    rule-4 checks the tests read."""
+    return next(c for c in d.candidates if c.checks[2].passed and c.checks[3].passed)
+
+
 @pytest.mark.parametrize("angle", [90.0, 70.0])
 def test_a_shelf_recess_with_the_wall_face_below_it_and_no_floor_in_view_is_not_a_door(
     angle: float,
@@ -68,7 +89,7 @@ def test_a_shelf_recess_with_the_wall_face_below_it_and_no_floor_in_view_is_not_
     # the face running on 0.4 m below the opening says it starts at least that high
     d = _decide(_shelf(), angle, 0.3)
     assert not d.closed_door, d.reason
-    back = next(c for c in d.candidates if c.checks[2].passed and c.checks[3].passed)
+    back = _framed(d)
     on_floor = next(k for k in back.checks if k.name == "on_floor")
     assert not on_floor.passed
     assert "the wall face runs on" in on_floor.detail and "floor (not in view)" in on_floor.detail
@@ -140,7 +161,7 @@ def test_a_shelf_recess_whose_head_and_sill_both_hide_its_edges_is_bounded_by_th
     # wall face seen above and below bounds it (before, its height was "1.2 m or more")
     d = _decide(_shelf(), 90.0, 0.35, distance)
     assert not d.closed_door, d.reason
-    back = next(c for c in d.candidates if c.checks[2].passed and c.checks[3].passed)
+    back = _framed(d)
     height = next(k for k in back.checks if k.name == "height")
     assert not height.passed and back.height_interval[1] < 1.3
 
@@ -169,17 +190,9 @@ def test_a_niche_near_five_metres_is_bounded_by_the_wall_face_below_it(
     # noise (the wall plane's inlier distance there is 9-11 cm): the face seen running on
     # below it is 1.3-1.5 inlier distances in front of its back, and says it starts 1.1 m or
     # more above the floor, not at it ("0.9 m or more" of height would pass for a door's)
-    spec = synth.SceneSpec(
-        state="niche",
-        niche_width_m=0.9,
-        niche_height_m=0.9,
-        niche_bottom_m=1.15,
-        niche_depth_m=0.14,
-        wall_thickness_m=0.2,
-    )
-    d = _decide_simulated(spec, distance, angle, 1)
+    d = _decide_simulated(_niche(0.9, 0.9, 1.15, 0.14, 0.2), distance, angle, 1)
     assert not d.closed_door, d.reason
-    back = next(c for c in d.candidates if c.checks[2].passed and c.checks[3].passed)
+    back = _framed(d)
     on_floor = next(k for k in back.checks if k.name == "on_floor")
     assert not on_floor.passed and "the wall face runs on" in on_floor.detail
 
@@ -196,17 +209,10 @@ def test_a_niche_seen_from_above_with_its_sill_at_the_image_border_is_not_a_door
     # sill (a strip of returns a few rows deep, or a plane too narrow to fit level) or just
     # below it, where the wall face starts. Either bounds the back's foot: it is a niche
     # about 1 m tall, not "0.98 m or more" of a door's leaf
-    spec = synth.SceneSpec(
-        state="niche",
-        niche_width_m=0.8,
-        niche_height_m=0.98,
-        niche_bottom_m=0.67,
-        niche_depth_m=0.17,
-        wall_thickness_m=0.25,
-    )
+    spec = _niche(0.8, 0.98, 0.67, 0.17, 0.25)
     d = _decide_simulated(spec, distance, angle, 1, sensor_height=1.5, pitch=pitch)
     assert not d.closed_door, d.reason
-    back = next(c for c in d.candidates if c.checks[2].passed and c.checks[3].passed)
+    back = _framed(d)
     up = next(k for k in back.checks if k.name == "height")
     assert not up.passed and up.value == pytest.approx(0.98, abs=0.03)
     assert back.height_interval[1] < 1.1
