@@ -216,6 +216,7 @@ def test_a_niche_seen_from_above_with_its_sill_at_the_image_border_is_not_a_door
     up = next(k for k in back.checks if k.name == "height")
     assert not up.passed and up.value == pytest.approx(0.98, abs=0.03)
     assert back.height_interval[1] < 1.1
+    assert "the wall face below starts" in up.detail or "on a level strip" in up.detail
 
 
 @pytest.mark.parametrize("distance", [2.0, 3.7])

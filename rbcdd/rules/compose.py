@@ -217,8 +217,8 @@ def evaluate_candidate(
         up = up._replace(
             check=dataclasses.replace(
                 up.check,
-                detail=f"{up.check.detail}; the foot stands on a level strip {ledge:+.2f} m "
-                "high inside the frame (a floor, or a sill)",
+                detail=f"{up.check.detail}; the foot stands on a level strip inside the frame "
+                f"(a floor, or a sill) {-ledge:.2f} m below the sensor",
             )
         )
     checks: tuple[Check, ...] = (
