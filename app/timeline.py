@@ -339,6 +339,7 @@ class TimelineTab:
         self.shown_verdict: int | None = None
         self._lock = threading.Lock()
         self._pass: tuple[Any, Any, threading.Thread] | None = None
+        self._pass_reported: Any = None  # the pass whose last word the progress line holds
         self._playing = threading.Event()
         self._player: threading.Thread | None = None
         self._strip_dirty = False
@@ -549,10 +550,9 @@ class TimelineTab:
                 self._strip_dirty = True
             done += 1
         with self._lock:
-            current = self._pass is not None and self._pass[0] is proc
-            n = len(self.verdicts)
-        if current:
-            self.progress_md.content = f"strip: {done} of {n} frames"
+            if self._pass is not None and self._pass[0] is proc:
+                self._pass_reported = proc
+                self.progress_md.content = f"strip: {done} of {len(self.verdicts)} frames"
 
     def _draw_strip_loop(self) -> None:
         while not self._closed:
@@ -571,8 +571,16 @@ class TimelineTab:
                     self.doors.draw(
                         session.fixed_frame, session.trajectory, pose if known else None
                     )
-                if done < len(verdicts):
-                    self.progress_md.content = f"strip: {done} of {len(verdicts)} frames…"
+                self.show_progress(done, len(verdicts))
+
+    def show_progress(self, done: int, n: int) -> None:
+        """Show ``done`` of ``n`` frames judged while a pass runs. The strip is drawn from a
+        copy of the verdicts, and the pass may have ended while it was: its own last word
+        ("strip: n of n frames") then stands, not the count of the copy."""
+        with self._lock:
+            running = self._pass is not None and self._pass_reported is not self._pass[0]
+            if running and done < n:
+                self.progress_md.content = f"strip: {done} of {n} frames…"
 
     def _stop_pass(self) -> None:
         if self._pass is not None:

@@ -86,6 +86,21 @@ def test_the_log_opens_on_its_first_frame_with_its_trajectory(app: AppHandle) ->
     assert "past_a_door.bag #0" not in app.app.scan_pick.options, "frames stay off the scan list"
 
 
+def test_a_strip_drawn_from_a_stale_copy_leaves_the_passs_last_word(app: AppHandle) -> None:
+    # the strip is drawn from a copy of the verdicts taken before the last one came in; the
+    # pass ends and says "12 of 12" while it is drawn, and the drawing's count must not
+    # overwrite that with "11 of 12 frames…" (nothing would correct it: the strip is then done)
+    strip_done(app)
+    tl = app.app.timeline
+    final = f"strip: {N_FRAMES} of {N_FRAMES} frames"
+    deadline = time.monotonic() + 30
+    while tl.progress_md.content != final and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert tl.progress_md.content == final
+    tl.show_progress(N_FRAMES - 1, N_FRAMES)
+    assert tl.progress_md.content == final
+
+
 def test_the_strip_fills_and_change_jumps_to_where_the_verdict_changes(app: AppHandle) -> None:
     verdicts = strip_done(app)
     assert set(verdicts.tolist()) == {CLOSED, NO_DOOR}
