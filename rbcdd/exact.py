@@ -195,33 +195,35 @@ def median_of(a: np.ndarray) -> float:
 
 
 @njit(cache=True)
+def _box5_line(line: np.ndarray, out: np.ndarray, buf: np.ndarray) -> None:
+    """One line of :func:`box5_mean`: ``out`` gets the running sum of 5 over ``line``,
+    zero-padded by two either side in ``buf`` (at least ``len(line) + 4`` long, its first two
+    zero), divided by 5 at every step."""
+    n = line.shape[0]
+    for i in range(n):
+        buf[i + 2] = line[i]
+    buf[n + 2] = 0.0
+    buf[n + 3] = 0.0
+    s = 0.0
+    for k in range(5):
+        s += buf[k]
+    out[0] = s / 5
+    for i in range(1, n):
+        s += buf[i + 4] - buf[i - 1]
+        out[i] = s / 5
+
+
+@njit(cache=True)
 def box5_mean(grid: np.ndarray) -> np.ndarray:
     """``ndimage.uniform_filter(grid, size=5, mode="constant")`` of a float64 grid (h, w), bit
     for bit: scipy's running sum along each line, zero-padded, divided by 5 at every step,
     columns first, then rows."""
     h, w = grid.shape
+    buf = np.zeros(max(h, w) + 4)
     tmp = np.empty((h, w))
-    buf = np.zeros(max(h, w) + 4)  # two zeros either side of a line
     for j in range(w):
-        for i in range(h):
-            buf[i + 2] = grid[i, j]
-        s = 0.0
-        for k in range(5):
-            s += buf[k]
-        tmp[0, j] = s / 5
-        for i in range(1, h):
-            s += buf[i + 4] - buf[i - 1]
-            tmp[i, j] = s / 5
-    buf[:] = 0.0
+        _box5_line(grid[:, j], tmp[:, j], buf)
     out = np.empty((h, w))
     for i in range(h):
-        for j in range(w):
-            buf[j + 2] = tmp[i, j]
-        s = 0.0
-        for k in range(5):
-            s += buf[k]
-        out[i, 0] = s / 5
-        for j in range(1, w):
-            s += buf[j + 4] - buf[j - 1]
-            out[i, j] = s / 5
+        _box5_line(tmp[i], out[i], buf)
     return out
