@@ -26,7 +26,7 @@ from numba import njit
 from scipy.spatial import ConvexHull, QhullError
 
 from rbcdd.clipping import SIDES, range_to_plane, side_clipping
-from rbcdd.exact import box5_mean
+from rbcdd.exact import box5_mean, median_of
 from rbcdd.normals import NormalsResult
 from rbcdd.params import ExtentParams
 from rbcdd.planes import Plane, PlanesResult, group_by_label
@@ -37,6 +37,8 @@ _Z = np.array([0.0, 0.0, 1.0])
 _CORE_THRESHOLD_M = 0.05
 _CORE_SHARE = 0.35
 _CORE_FILL = 0.4  # of the window that must be the plane's: a stray pixel alone is no core
+_EDGE_LINES = 4  # outermost rows or columns of a far plane that may be left out, per side
+_EDGE_LINE_SHARE = 0.5  # a line with less than this share of the median line's points is partial
 
 
 @dataclass(frozen=True)
@@ -399,7 +401,10 @@ def _core_points(pts: np.ndarray, labels: np.ndarray, p: Plane, idx: np.ndarray)
     stand off the plane together, a surface's noise averages out over a neighbourhood (a
     3 x 3 mean still keeps a strip pixel in twenty at 5 m). A neighbourhood less than
     ``_CORE_FILL`` the plane's (a stray pixel) is no core, nor is a point fewer than half of
-    whose neighbours are.
+    whose neighbours are. A strip one or two image lines wide still passes that test, its
+    window being mostly the leaf's; so the outermost lines (rows, columns) of the plane are
+    also left out, up to ``_EDGE_LINES`` a side, while each stands off the plane as a whole
+    or holds a part only of a full line's points (:func:`_edge_lines_kernel`).
     """
     w = labels.shape[1]
     rows, cols = idx // w, idx % w
@@ -411,8 +416,58 @@ def _core_points(pts: np.ndarray, labels: np.ndarray, p: Plane, idx: np.ndarray)
     mask[rows - r0, cols - c0] = 1.0
     at = (rows - r0, cols - c0)
     # the constant is passed, not read by the kernel, which would freeze it when compiled
-    core = _core_kernel(grid, mask, _CORE_SHARE * p.threshold, _CORE_FILL)[at]
+    cut = _CORE_SHARE * p.threshold
+    # the constants are passed, not read by the kernels, which would freeze them when compiled
+    core2d = _core_kernel(grid, mask, cut, _CORE_FILL)
+    core = (core2d & _edge_lines_kernel(grid, mask, cut, _EDGE_LINES, _EDGE_LINE_SHARE))[at]
     return core if core.sum() >= 3 else np.ones(len(idx), dtype=bool)
+
+
+@njit(cache=True)
+def _edge_lines_kernel(
+    grid: np.ndarray, mask: np.ndarray, cut: float, max_lines: int, share: float
+) -> np.ndarray:
+    """(h, w) bool, False on the outermost rows and columns of a plane's crop that are not
+    the plane's own: distances ``grid`` (h, w; m) and ``mask`` (h, w; 1 on the plane).
+
+    From each end of either axis, among the lines holding any of the plane's points, up to
+    ``max_lines`` are left out while the line's median distance is ``cut`` (m) or more, or
+    it holds less than ``share`` of the median line's points: a strip of jamb or casing the
+    plane's inlier distance took stands off it as a whole, and the lines where a surface
+    ends in mixed returns are only partly filled. A crop with fewer than
+    ``2 * max_lines + 3`` such lines keeps them all.
+    """
+    h, w = grid.shape
+    keep = np.ones((h, w), dtype=np.bool_)
+    for axis in range(2):
+        n_lines, length = (w, h) if axis == 0 else (h, w)
+        med = np.full(n_lines, np.nan)
+        count = np.zeros(n_lines)
+        buf = np.empty(length)
+        for k in range(n_lines):
+            m = 0
+            for i in range(length):
+                r, c = (i, k) if axis == 0 else (k, i)
+                if mask[r, c] > 0:
+                    buf[m] = grid[r, c]
+                    m += 1
+            if m:
+                med[k] = median_of(buf[:m])
+                count[k] = m
+        lines = np.flatnonzero(count > 0)
+        if lines.shape[0] < 2 * max_lines + 3:
+            continue
+        least = share * median_of(count[lines])
+        for end in range(2):
+            for j in range(max_lines):
+                k = lines[j] if end == 0 else lines[lines.shape[0] - 1 - j]
+                if abs(med[k]) < cut and count[k] >= least:
+                    break
+                if axis == 0:
+                    keep[:, k] = False
+                else:
+                    keep[k, :] = False
+    return keep
 
 
 @njit(cache=True)

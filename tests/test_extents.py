@@ -22,8 +22,10 @@ from rbcdd.clipping import (
 )
 from rbcdd.extents import (
     _band_seen_through,
+    _core_kernel,
     _core_points,
     _cross,
+    _edge_lines_kernel,
     _fill,
     _fill_kernel,
     _min_area_kernel,
@@ -416,3 +418,61 @@ def test_a_far_leafs_core_leaves_out_the_wall_strips_its_inlier_distance_took() 
     # the core spans the leaf, give or take two columns, and no wall pixel beyond widens it
     assert core_cols.min() >= 12 and core_cols.max() <= 47
     assert np.isin(np.arange(15, 45), core_cols).all()
+
+
+def _far_leaf(h: int, w: int, leaf: tuple[int, int], seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Offsets (h, w) of a leaf 5 m away under 3 cm of noise over the columns ``leaf`` (first,
+    last + 1) and its points (h, w, 3) on a 2.8 cm grid."""
+    rng = np.random.default_rng(seed)
+    d = rng.normal(0.0, 0.03, (h, w))
+    cols = np.broadcast_to(np.arange(w), (h, w))
+    rows = np.broadcast_to(np.arange(h)[:, None], (h, w))
+    pts = np.stack([5.0 - d, 1.5 - 0.028 * cols, 0.028 * rows], -1)
+    return d, pts
+
+
+def test_a_far_leafs_core_leaves_out_a_one_column_strip_and_the_partial_columns() -> None:
+    # a leaf 5 m away, columns 10-39, as a far plane (11 cm inlier distance) takes it: with a
+    # one-column strip of casing 5 cm in front of it on the left, beyond it a column the
+    # depth blending left a tenth of, and a column a third filled with mixed returns on the right;
+    # the 5 x 5 windows, mostly the leaf's, keep all three
+    h, w = 70, 50
+    d, pts = _far_leaf(h, w, (10, 40), 3)
+    d[:, 9] += 0.05
+    pts[..., 0] = 5.0 - d
+    labels = np.full((h, w), -1)
+    labels[:, 9:41] = 0
+    labels[::10, 8] = 0
+    labels[::3, 41] = 0
+    plane = Plane(0, 0, np.array([-1.0, 0.0, 0.0]), 5.0, np.array([5.0, 0.8, 1.0]), 0, 0.03, 0.11)
+    idx = np.flatnonzero(labels.ravel() == 0)
+    grid = np.where(labels == 0, d, 0.0)
+    windowed = _core_kernel(grid, (labels == 0).astype(float), 0.35 * 0.11, 0.4)
+    assert windowed[:, 8].any() and windowed[:, 9].any() and windowed[:, 41].any()
+    core_cols = idx[_core_points(pts.reshape(-1, 3), labels, plane, idx)] % w
+    assert core_cols.min() == 10 and core_cols.max() == 40
+    assert np.isin(np.arange(10, 41), core_cols).all()
+
+
+def test_edge_lines_stop_at_the_first_line_of_the_plane_and_at_the_limit() -> None:
+    h, w = 30, 20
+    grid = np.zeros((h, w))
+    mask = np.ones((h, w))
+    # columns 0-1 stand 5 cm off, 2 is the plane's, 3 stands off again (inside: kept)
+    grid[:, [0, 1, 3]] = 0.05
+    # six rows at the top stand off: only four are left out
+    grid[:6, :] = 0.05
+    keep = _edge_lines_kernel(grid, mask, 0.03, 4, 0.5)
+    assert not keep[:, :2].any()
+    assert keep[10, 2:].all()
+    assert not keep[:4].any() and keep[4:, 2:].all()
+    # the right and bottom ends are the plane's
+    assert keep[4:, -1].all() and keep[-1, 2:].all()
+
+
+def test_a_crop_of_few_lines_keeps_them_all() -> None:
+    # ten columns, fewer than 2 x 4 + 3: none is left out, even one standing off
+    grid = np.zeros((40, 10))
+    grid[:, 0] = 0.05
+    keep = _edge_lines_kernel(grid, np.ones((40, 10)), 0.03, 4, 0.5)
+    assert keep[:, 0].all()
