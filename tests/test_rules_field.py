@@ -189,12 +189,15 @@ def test_a_niche_near_five_metres_is_bounded_by_the_wall_face_below_it(
     # a niche 0.9 m square and 14 cm deep, its bottom 1.15 m up, under the simulator's Kinect
     # noise (the wall plane's inlier distance there is 9-11 cm): the face seen running on
     # below it is 1.3-1.5 inlier distances in front of its back, and says it starts 1.1 m or
-    # more above the floor, not at it ("0.9 m or more" of height would pass for a door's)
+    # more above the floor, not at it ("0.9 m or more" of height would pass for a door's):
+    # either as the face running on below the back's foot, or as the face's edge (a sill)
+    # hiding that foot
     d = _decide_simulated(_niche(0.9, 0.9, 1.15, 0.14, 0.2), distance, angle, 1)
     assert not d.closed_door, d.reason
     back = _framed(d)
     on_floor = next(k for k in back.checks if k.name == "on_floor")
-    assert not on_floor.passed and "the wall face runs on" in on_floor.detail
+    assert not on_floor.passed and on_floor.value > 1.0, on_floor.detail
+    assert "the wall face runs on" in on_floor.detail or "(a sill)" in on_floor.detail
 
 
 @pytest.mark.parametrize(
