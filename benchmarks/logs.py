@@ -12,7 +12,8 @@ records a simulated drive (``rbcdd.synth.record``) as a ROS1 bag of organized 64
   and with two workers, decoding included (done by the workers, as the command does);
 - **the fusion** of ``rbcdd doors`` (:mod:`rbcdd.doormap`): per frame, building its view and
   moving its doors into the fixed frame and associating them, and the end's count of the
-  frames in view, divided over the frames;
+  frames in view, divided over the frames; the median of ``FUSION_PASSES`` passes, with their
+  range;
 - **peak memory** of ``rbcdd detect --json`` streaming a bag of ``--big-gb`` GB (the drive's
   frames repeated to that size), as the largest resident set of the process;
 - **the debugger** (skipped with ``--no-browser``): the bag opened in ``rbcdd app`` in headless
@@ -127,8 +128,14 @@ def rate(bag: Path, workers: int) -> float:
     return (len(stamps) - 1 - RATE_SKIP) / (stamps[-1] - stamps[RATE_SKIP])
 
 
-def fusion(bag: Path) -> tuple[float, int]:
-    """The fusion's milliseconds per frame, and the tracks it made, from the frames' reports."""
+FUSION_PASSES = 15
+"""Times the fusion is run over the frames' reports: one pass of 120 frames takes 60-120 ms, short
+enough for a busy moment of the host to move its mean by a tenth."""
+
+
+def fusion(bag: Path, passes: int = FUSION_PASSES) -> tuple[list[float], int]:
+    """The fusion's milliseconds per frame in each of ``passes`` runs over the frames' reports
+    (each from a fresh :class:`~rbcdd.doormap.DoorMap`), and the tracks it made."""
     import numpy as np
 
     from rbcdd.doorlog import fixed_frame, posed_frames
@@ -143,16 +150,22 @@ def fusion(bag: Path) -> tuple[float, int]:
     for posed in posed_frames(log, FrameQuery(), fixed, "odom"):
         report, _ = frame_report(posed.frame, Params(), str(bag))
         frames.append((posed, report))
-    door_map = DoorMap(fixed)
-    t0 = time.perf_counter()
-    for posed, report in frames:
-        scan = posed.frame.scan
-        assert scan is not None and posed.T_fixed_body is not None and report is not None
-        view = frame_view(posed.frame.index, posed.frame.stamp_ns, posed.T_fixed_body, scan.points)
-        door_map.add(view, detections(report, np.asarray(posed.T_fixed_source)))
-    door_map.finish()
-    ms = (time.perf_counter() - t0) * 1e3 / len(frames)
-    return ms, len(door_map.tracks)
+    per_frame: list[float] = []
+    tracks = 0
+    for _ in range(passes):
+        door_map = DoorMap(fixed)
+        t0 = time.perf_counter()
+        for posed, report in frames:
+            scan = posed.frame.scan
+            assert scan is not None and posed.T_fixed_body is not None and report is not None
+            view = frame_view(
+                posed.frame.index, posed.frame.stamp_ns, posed.T_fixed_body, scan.points
+            )
+            door_map.add(view, detections(report, np.asarray(posed.T_fixed_source)))
+        door_map.finish()
+        per_frame.append((time.perf_counter() - t0) * 1e3 / len(frames))
+        tracks = len(door_map.tracks)
+    return per_frame, tracks
 
 
 def peak_memory_mb(bag: Path) -> tuple[float, float]:
@@ -256,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         per = {k: float(v) for k, v in (kv.split("=") for kv in child.stdout.split())}
         one, two = rate(bag, 1), rate(bag, 2)
-        fuse_ms, tracks = fusion(bag)
+        fuse, tracks = fusion(bag)
         fresh, cached = ([], []) if args.no_browser else app_steps(bag, args.steps)
         big, n_big = big_bag(bag, Path(tmp) / "big.bag", args.big_gb)
         peak, wall = peak_memory_mb(big)
@@ -270,7 +283,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"| `rbcdd detect BAG`, 1 worker | {one:.1f} frames/s | |")
     print(f"| `rbcdd detect BAG --workers 2` | {two:.1f} frames/s ({two / one:.2f}×) | ≥ 1.7× |")
     plural = "" if tracks == 1 else "s"
-    print(f"| door-track fusion per frame ({tracks} track{plural}) | {fuse_ms:.2f} ms | < 1 ms |")
+    print(
+        f"| door-track fusion per frame ({tracks} track{plural}; median of {len(fuse)} passes, "
+        f"{min(fuse):.2f}-{max(fuse):.2f}) | {statistics.median(fuse):.2f} ms | < 1 ms |"
+    )
     print(
         f"| peak memory streaming a {big_gb:.2f} GB bag ({n_big} frames, {wall:.0f} s) "
         f"| {peak:.0f} MB | < 1024 MB |"
