@@ -4,4 +4,4 @@ The stages live one per module (``align``, ``normals``, ``segment``, ``planes``,
 ``rules``) and are composed by :mod:`rbcdd.pipeline`; :func:`detect` is the one-call entry.
 """
 
-__version__ = "0.3.3"
+__version__ = "0.3.4"
