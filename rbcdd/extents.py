@@ -415,7 +415,6 @@ def _core_points(pts: np.ndarray, labels: np.ndarray, p: Plane, idx: np.ndarray)
     grid[rows - r0, cols - c0] = pts[idx] @ p.normal + p.offset
     mask[rows - r0, cols - c0] = 1.0
     at = (rows - r0, cols - c0)
-    # the constant is passed, not read by the kernel, which would freeze it when compiled
     cut = _CORE_SHARE * p.threshold
     # the constants are passed, not read by the kernels, which would freeze them when compiled
     core2d = _core_kernel(grid, mask, cut, _CORE_FILL)
