@@ -397,6 +397,15 @@ def test_a_band_is_seen_through_only_when_returns_come_from_behind_it(
     assert got is want
 
 
+def _far_grid(d: np.ndarray) -> np.ndarray:
+    """Points (h, w, 3) of a surface facing the sensor 5 m away on a 2.8 cm grid, each ``d``
+    (h, w; m) in front of it."""
+    h, w = d.shape
+    cols = np.broadcast_to(np.arange(w), (h, w))
+    rows = np.broadcast_to(np.arange(h)[:, None], (h, w))
+    return np.stack([5.0 - d, 1.5 - 0.028 * cols, 0.028 * rows], -1)
+
+
 def test_a_far_leafs_core_leaves_out_the_wall_strips_its_inlier_distance_took() -> None:
     # a leaf 32 columns wide 5 m away under 4 cm of noise, with 7 columns of the wall 6.5 cm in
     # front of it on either side inside its 11 cm inlier distance, as a far plane takes them;
@@ -405,9 +414,7 @@ def test_a_far_leafs_core_leaves_out_the_wall_strips_its_inlier_distance_took() 
     rng = np.random.default_rng(11)
     offsets = np.where((np.arange(w) >= 14) & (np.arange(w) < 46), 0.0, 0.065)
     d = offsets[None, :] + rng.normal(0.0, 0.04, (h, w))
-    cols = np.broadcast_to(np.arange(w), (h, w))
-    rows = np.broadcast_to(np.arange(h)[:, None], (h, w))
-    pts = np.stack([5.0 - d, 1.5 - 0.028 * cols, 0.028 * rows], -1)
+    pts = _far_grid(d)
     labels = np.full((h, w), -1)
     labels[:, 7:53] = 0
     labels[30, 3] = 0
@@ -420,26 +427,15 @@ def test_a_far_leafs_core_leaves_out_the_wall_strips_its_inlier_distance_took() 
     assert np.isin(np.arange(15, 45), core_cols).all()
 
 
-def _far_leaf(h: int, w: int, leaf: tuple[int, int], seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Offsets (h, w) of a leaf 5 m away under 3 cm of noise over the columns ``leaf`` (first,
-    last + 1) and its points (h, w, 3) on a 2.8 cm grid."""
-    rng = np.random.default_rng(seed)
-    d = rng.normal(0.0, 0.03, (h, w))
-    cols = np.broadcast_to(np.arange(w), (h, w))
-    rows = np.broadcast_to(np.arange(h)[:, None], (h, w))
-    pts = np.stack([5.0 - d, 1.5 - 0.028 * cols, 0.028 * rows], -1)
-    return d, pts
-
-
 def test_a_far_leafs_core_leaves_out_a_one_column_strip_and_the_partial_columns() -> None:
     # a leaf 5 m away, columns 10-39, as a far plane (11 cm inlier distance) takes it: with a
     # one-column strip of casing 5 cm in front of it on the left, beyond it a column the
     # depth blending left a tenth of, and a column a third filled with mixed returns on the right;
     # the 5 x 5 windows, mostly the leaf's, keep all three
     h, w = 70, 50
-    d, pts = _far_leaf(h, w, (10, 40), 3)
+    d = np.random.default_rng(3).normal(0.0, 0.03, (h, w))
     d[:, 9] += 0.05
-    pts[..., 0] = 5.0 - d
+    pts = _far_grid(d)
     labels = np.full((h, w), -1)
     labels[:, 9:41] = 0
     labels[::10, 8] = 0
